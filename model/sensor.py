@@ -1,0 +1,66 @@
+"""The measurement path as on the rig: encoder quantization and the filtered derivative.
+
+Quanser's IP02 labs estimate velocities with ``wc^2 s / (s^2 + 2 zeta wc s + wc^2)``
+(zeta = 0.9, wc = 2 pi 50 rad/s). It is discretized by Tustin at T_s and wrapped as the
+CasADi Function ``vfilter_step`` for both carts, so the simulator and the generated C run
+the same filter.
+"""
+
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+from scipy.signal import cont2discrete
+
+NZ = 4  # two filter states per cart
+
+
+def filter_matrices(cutoff_hz: float, zeta: float, T_s: float):
+    """Discrete ``(Ad, Bd, Cd, Dd)`` of one cart's filtered derivative (Tustin).
+
+    Continuous realisation: xi1' = xi2, xi2' = -wc^2 xi1 - 2 zeta wc xi2 + p, v = wc^2 xi2.
+    """
+    wc = 2 * math.pi * cutoff_hz
+    A = np.array([[0.0, 1.0], [-wc**2, -2 * zeta * wc]])
+    B = np.array([[0.0], [1.0]])
+    C = np.array([[0.0, wc**2]])
+    D = np.zeros((1, 1))
+    Ad, Bd, Cd, Dd, _ = cont2discrete((A, B, C, D), T_s, method="bilinear")
+    return Ad, Bd, Cd, Dd
+
+
+def vfilter_functions(cutoff_hz: float, zeta: float, T_s: float):
+    """``(vfilter_init, vfilter_step)`` CasADi Functions for both carts.
+
+    ``vfilter_init: pos[2] -> z[4]`` is the filter at rest at ``pos`` (estimate 0);
+    ``vfilter_step: (pos[2], z[4]) -> (vel[2], z_next[4])``.
+    """
+    Ad, Bd, Cd, Dd = filter_matrices(cutoff_hz, zeta, T_s)
+    pos = ca.SX.sym("pos", 2)
+    z = ca.SX.sym("z", NZ)
+    vel, zn = [], []
+    for k in range(2):
+        zk = z[2 * k: 2 * k + 2]
+        vel.append(ca.mtimes(ca.DM(Cd), zk) + float(Dd[0, 0]) * pos[k])
+        zn.append(ca.mtimes(ca.DM(Ad), zk) + ca.DM(Bd) * pos[k])
+    step = ca.Function("vfilter_step", [pos, z], [ca.vertcat(*vel), ca.vertcat(*zn)],
+                       ["pos", "z"], ["vel", "z_next"])
+    # At rest the continuous states are xi = (p / wc^2, 0). Tustin keeps the DC gain, and the
+    # discrete steady state for a constant input solves z = Ad z + Bd p.
+    ss = np.linalg.solve(np.eye(2) - Ad, Bd).ravel()
+    z0 = ca.vertcat(ss[0] * pos[0], ss[1] * pos[0], ss[0] * pos[1], ss[1] * pos[1])
+    init = ca.Function("vfilter_init", [pos], [z0], ["pos"], ["z"])
+    return init, step
+
+
+def quantize_positions(x_pos, m_per_count: float):
+    """Positions seen through an encoder: ``m_per_count * round(x / m_per_count)``."""
+    return m_per_count * ca.floor(x_pos / m_per_count + 0.5)
+
+
+def quantize_voltage(u, dac_bits: int, dac_range: float):
+    """The DAC's output for a command ``u`` already inside ``+/- dac_range``."""
+    lsb = 2 * dac_range / 2**dac_bits
+    return lsb * ca.floor(u / lsb + 0.5)
