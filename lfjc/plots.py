@@ -23,19 +23,30 @@ def save_figure(fig, path) -> None:
         tmp.unlink(missing_ok=True)
 
 
-def plot_run(res, path) -> None:
+def plot_traces(t, r, x_c, x_jc, u, title, path) -> None:
     """Positions against the reference, and the voltage, of one run."""
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
-    a1.plot(res.t, res.ref[:, 0] * 1e3, "k--", lw=1, label="reference r")
-    a1.plot(res.t, res.x[:, 0] * 1e3, label="cart $x_c$")
-    a1.plot(res.t, res.x[:, 1] * 1e3, label="joint cart $x_{jc}$")
+    a1.plot(t, r * 1e3, "k--", lw=1, label="reference r")
+    a1.plot(t, x_c * 1e3, label="cart $x_c$")
+    a1.plot(t, x_jc * 1e3, label="joint cart $x_{jc}$")
     a1.set_ylabel("position (mm)")
     a1.legend(loc="upper right")
     a1.grid(True, alpha=0.3)
-    a1.set_title(f"{res.controller.upper()}, sensor: {res.sensor}")
-    a2.plot(res.t, res.u, color="tab:red")
+    a1.set_title(title)
+    a2.plot(t, u, color="tab:red")
     a2.set_ylabel("motor voltage $V_m$ (V)")
     a2.set_xlabel("time (s)")
     a2.grid(True, alpha=0.3)
     fig.tight_layout()
     save_figure(fig, path)
+
+
+def plot_run(res, path) -> None:
+    """:func:`plot_traces` of a :class:`lfjc.sim.SimResult`."""
+    plot_traces(res.t, res.ref[:, 0], res.x[:, 0], res.x[:, 1], res.u,
+                f"{res.controller.upper()}, sensor: {res.sensor}", path)
+
+
+def plot_log(cols, title, path) -> None:
+    """:func:`plot_traces` of a log read by :func:`lfjc.logs.read_log`."""
+    plot_traces(cols["t"], cols["r"], cols["x_c"], cols["x_jc"], cols["u"], title, path)
