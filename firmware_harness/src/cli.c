@@ -1,0 +1,194 @@
+#define _POSIX_C_SOURCE 200809L
+#include "cli.h"
+
+#include <ctype.h>
+#include <errno.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "lfjc_api.h"
+
+static const struct {
+    const char *name;
+    daq_fault_kind kind;
+} fault_kinds[] = {
+    {"sensor-nan", DAQ_FAULT_SENSOR_NAN},     {"sensor-stuck", DAQ_FAULT_SENSOR_STUCK},
+    {"sensor-jump", DAQ_FAULT_SENSOR_JUMP},   {"read-error", DAQ_FAULT_READ_ERROR},
+    {"write-error", DAQ_FAULT_WRITE_ERROR},
+};
+
+void cli_usage(void)
+{
+    printf("usage: lfjc_fw --daq {sim,quanser} [--board {q2_usb,q8_usb,qpid_e}]\n"
+           "               --controller {agdi,gdi,lqr} --reference {square,sine}\n"
+           "               [--frequency HZ] [--amplitude M] --duration S --log FILE.csv\n"
+           "               [--fast] [--sensor {rig,ideal}] [--fault KIND@STEP]\n"
+           "               [--manifest-sha256 HEX]\n"
+           "fault kinds: sensor-nan, sensor-stuck, sensor-jump, read-error, write-error\n"
+           "defaults: --frequency %g --amplitude %g (from the generated config), --sensor rig\n",
+           (double)LFJC_REF_FREQUENCY, (double)LFJC_REF_AMPLITUDE);
+}
+
+static int parse_double(const char *s, double *out)
+{
+    char *end;
+    errno = 0;
+    *out = strtod(s, &end);
+    return end != s && *end == '\0' && errno == 0 && isfinite(*out) ? 0 : -1;
+}
+
+static int parse_fault(const char *s, daq_fault *f, char *err, size_t errlen)
+{
+    const char *at = strchr(s, '@');
+    size_t i, n;
+    char *end;
+    long step;
+    if (at == NULL) {
+        snprintf(err, errlen, "--fault: '%s' is not KIND@STEP", s);
+        return -1;
+    }
+    n = (size_t)(at - s);
+    for (i = 0; i < sizeof fault_kinds / sizeof fault_kinds[0]; i++)
+        if (strlen(fault_kinds[i].name) == n && strncmp(fault_kinds[i].name, s, n) == 0)
+            break;
+    if (i == sizeof fault_kinds / sizeof fault_kinds[0]) {
+        snprintf(err, errlen,
+                 "--fault: unknown kind '%.*s' (sensor-nan, sensor-stuck, sensor-jump, "
+                 "read-error, write-error)", (int)n, s);
+        return -1;
+    }
+    errno = 0;
+    step = strtol(at + 1, &end, 10);
+    if (end == at + 1 || *end != '\0' || errno != 0 || step < 0 || !isdigit((unsigned char)at[1])) {
+        snprintf(err, errlen, "--fault: step '%s' is not a sample index >= 0", at + 1);
+        return -1;
+    }
+    f->kind = fault_kinds[i].kind;
+    f->step = step;
+    return 0;
+}
+
+static int is_hex64(const char *s)
+{
+    size_t i;
+    for (i = 0; s[i] != '\0'; i++)
+        if (!isxdigit((unsigned char)s[i]))
+            return 0;
+    return i == 64;
+}
+
+int cli_parse(int argc, char **argv, fw_options *o, char *err, size_t errlen)
+{
+    int i;
+    int have_duration = 0;
+    memset(o, 0, sizeof *o);
+    o->frequency_hz = LFJC_REF_FREQUENCY;
+    o->amplitude_m = LFJC_REF_AMPLITUDE;
+    o->fault.kind = DAQ_FAULT_NONE;
+
+    for (i = 1; i < argc; i++) {
+        const char *a = argv[i];
+        const char *v = i + 1 < argc ? argv[i + 1] : NULL;
+        int takes_value = 1;
+        if (strcmp(a, "--help") == 0 || strcmp(a, "-h") == 0) {
+            o->help = 1;
+            return 0;
+        } else if (strcmp(a, "--fast") == 0) {
+            o->fast = 1;
+            takes_value = 0;
+        } else if (strncmp(a, "--", 2) != 0) {
+            snprintf(err, errlen, "unexpected argument '%s'", a);
+            return -1;
+        } else if (v == NULL) {
+            snprintf(err, errlen, "%s: missing value", a);
+            return -1;
+        } else if (strcmp(a, "--daq") == 0) {
+            o->daq = v;
+        } else if (strcmp(a, "--board") == 0) {
+            o->board = v;
+        } else if (strcmp(a, "--controller") == 0) {
+            o->controller = v;
+        } else if (strcmp(a, "--reference") == 0) {
+            if (strcmp(v, "square") == 0)
+                o->shape = REF_SQUARE;
+            else if (strcmp(v, "sine") == 0)
+                o->shape = REF_SINE;
+            else {
+                snprintf(err, errlen, "--reference: '%s' is not square or sine", v);
+                return -1;
+            }
+            o->reference = v;
+        } else if (strcmp(a, "--frequency") == 0) {
+            if (parse_double(v, &o->frequency_hz) != 0 || o->frequency_hz <= 0.0 ||
+                o->frequency_hz >= 0.5 / LFJC_T_S) {
+                snprintf(err, errlen, "--frequency: '%s' is not a number in (0, %g) Hz", v,
+                         0.5 / LFJC_T_S);
+                return -1;
+            }
+        } else if (strcmp(a, "--amplitude") == 0) {
+            if (parse_double(v, &o->amplitude_m) != 0 || o->amplitude_m < 0.0) {
+                snprintf(err, errlen, "--amplitude: '%s' is not a number >= 0 (m)", v);
+                return -1;
+            }
+        } else if (strcmp(a, "--duration") == 0) {
+            if (parse_double(v, &o->duration_s) != 0 || o->duration_s <= 0.0) {
+                snprintf(err, errlen, "--duration: '%s' is not a number > 0 (s)", v);
+                return -1;
+            }
+            have_duration = 1;
+        } else if (strcmp(a, "--log") == 0) {
+            if (v[0] == '\0') {
+                snprintf(err, errlen, "--log: empty path");
+                return -1;
+            }
+            o->log_path = v;
+        } else if (strcmp(a, "--sensor") == 0) {
+            if (strcmp(v, "rig") == 0)
+                o->ideal = 0;
+            else if (strcmp(v, "ideal") == 0)
+                o->ideal = 1;
+            else {
+                snprintf(err, errlen, "--sensor: '%s' is not rig or ideal", v);
+                return -1;
+            }
+        } else if (strcmp(a, "--fault") == 0) {
+            if (parse_fault(v, &o->fault, err, errlen) != 0)
+                return -1;
+            o->fault_text = v;
+        } else if (strcmp(a, "--manifest-sha256") == 0) {
+            if (!is_hex64(v)) {
+                snprintf(err, errlen, "--manifest-sha256: '%s' is not 64 hex digits", v);
+                return -1;
+            }
+            o->manifest_sha256 = v;
+        } else {
+            snprintf(err, errlen, "unknown option '%s' (see --help)", a);
+            return -1;
+        }
+        if (takes_value)
+            i++;
+    }
+    if (o->daq == NULL) {
+        snprintf(err, errlen, "--daq is required (sim or quanser)");
+        return -1;
+    }
+    if (o->controller == NULL) {
+        snprintf(err, errlen, "--controller is required (agdi, gdi or lqr)");
+        return -1;
+    }
+    if (o->reference == NULL) {
+        snprintf(err, errlen, "--reference is required (square or sine)");
+        return -1;
+    }
+    if (!have_duration) {
+        snprintf(err, errlen, "--duration is required (s)");
+        return -1;
+    }
+    if (o->log_path == NULL) {
+        snprintf(err, errlen, "--log is required (CSV path)");
+        return -1;
+    }
+    return 0;
+}

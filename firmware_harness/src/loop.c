@@ -1,0 +1,165 @@
+#define _POSIX_C_SOURCE 200809L
+#include "loop.h"
+
+#include <math.h>
+#include <signal.h>
+#include <string.h>
+
+#include "lfjc_api.h"
+#include "lfjc_vfilter.h"
+#include "rt.h"
+
+static void fill_row(double *row, double t, const lfjc_ref *r, const lfjc_meas *y, double u,
+                     const lfjc_real *diag, int ndiag)
+{
+    int j;
+    if (row == NULL)
+        return;
+    row[0] = t;
+    row[1] = r->r;
+    row[2] = y->x_c;
+    row[3] = y->x_jc;
+    row[4] = y->v_c;
+    row[5] = y->v_jc;
+    row[6] = u;
+    for (j = 0; j < ndiag; j++)
+        row[RUNLOG_FIXED_COLS + j] = diag != NULL ? diag[j] : NAN;
+}
+
+static fw_cause signal_cause(int sig)
+{
+    return sig == SIGINT ? FW_SIGINT : FW_SIGTERM;
+}
+
+void loop_run(const loop_config *c, loop_result *res)
+{
+    const daq_ops *ops = c->ops;
+    const int ndiag = c->ctrl->ndiag;
+    supervisor sup;
+    rt_period per;
+    lfjc_real z[LFJC_VFILTER_NZ];
+    lfjc_real diag[CTRL_MAX_NDIAG];
+    fw_cause cause = FW_RUNNING;
+    long long t0;
+    long k;
+    int rc, sig;
+
+    memset(res, 0, sizeof *res);
+    res->stop_step = -1;
+    res->last_voltage = 0.0; /* open() leaves the output at 0 V */
+    sup_init(&sup, c->T_s);
+
+    rc = ops->watchdog_arm(c->daq, c->watchdog_timeout_s, 0.0);
+    if (rc < 0) {
+        cause = FW_WATCHDOG_ERROR;
+        res->daq_err = rc;
+    }
+
+    t0 = rt_now_ns();
+    rt_period_start(&per, c->period_ns, c->paced);
+    for (k = 0; cause == FW_RUNNING && k < c->n_steps; k++) {
+        const double t = (double)k * c->T_s;
+        lfjc_ref r;
+        lfjc_meas y;
+        double pos_m[2];               /* DAQ side: double whatever the precision */
+        lfjc_real pos[2], vel[2] = {0, 0}, u_ctrl = 0;
+        double u = 0.0;
+
+        if ((sig = rt_wait(&per)) != 0) {
+            cause = signal_cause(sig);
+            break;
+        }
+
+        /* Measurement path as on the rig: counts -> metres -> filtered velocity. */
+        if (c->ideal) {
+            double x[4];
+            rc = ops->read_state(c->daq, x);
+            pos_m[0] = x[0];
+            pos_m[1] = x[1];
+            vel[0] = (lfjc_real)x[2];
+            vel[1] = (lfjc_real)x[3];
+        } else {
+            int32_t counts[2];
+            rc = ops->read_encoders(c->daq, counts);
+            pos_m[0] = (double)counts[0] * LFJC_ENCODER_M_PER_COUNT;
+            pos_m[1] = (double)counts[1] * LFJC_ENCODER_M_PER_COUNT;
+        }
+        if (rc != 0) {
+            cause = FW_DAQ_READ_ERROR;
+            res->daq_err = rc;
+            res->stop_step = k;
+            break;
+        }
+        if (ops->tap_positions != NULL)
+            ops->tap_positions(c->daq, k, pos_m);
+        pos[0] = (lfjc_real)pos_m[0];
+        pos[1] = (lfjc_real)pos_m[1];
+        if (!c->ideal) {
+            if (k == 0 && lfjc_vfilter_init(pos, z) != 0)
+                cause = FW_FILTER_ERROR;
+            else if (lfjc_vfilter_step(pos, z, vel) != 0)
+                cause = FW_FILTER_ERROR;
+        }
+        y.x_c = pos[0];
+        y.x_jc = pos[1];
+        y.v_c = cause == FW_RUNNING ? vel[0] : NAN;
+        y.v_jc = cause == FW_RUNNING ? vel[1] : NAN;
+        r = ref_sample(&c->ref, k);
+
+        if (cause == FW_RUNNING)
+            cause = sup_check_measurement(&sup, &y);
+        if (cause == FW_RUNNING && k == 0) {
+            /* On the rig the first sample has no velocity information: the controller
+             * starts from rest at the first positions (as the Python simulator does),
+             * while its first step sees the filter's output. */
+            lfjc_meas y0 = y;
+            if (!c->ideal)
+                y0.v_c = y0.v_jc = 0.0;
+            if (c->ctrl->init(&y0, &r, c->ctrl_state) != 0)
+                cause = FW_CONTROLLER_INIT_ERROR;
+        }
+        if (cause == FW_RUNNING) {
+            rc = c->ctrl->step(&y, &r, c->ctrl_state, &u_ctrl, diag);
+            cause = sup_check_command(&sup, rc, (double)u_ctrl, &u);
+        }
+        if (cause != FW_RUNNING) {
+            /* The stop's 0 V is this sample's command; diagnostics were not computed. A
+             * non-finite measurement is left out: log readers reject non-finite data, and
+             * the summary names the cause and the step. */
+            if (cause != FW_SENSOR_NONFINITE && cause != FW_FILTER_ERROR)
+                fill_row(runlog_next_row(c->log), t, &r, &y, 0.0, NULL, ndiag);
+            res->stop_step = k;
+            break;
+        }
+
+        rc = ops->write_volts(c->daq, u);
+        if (rc != 0) {
+            cause = FW_DAQ_WRITE_ERROR;
+            res->daq_err = rc;
+        } else {
+            res->last_voltage = u;
+            rc = ops->watchdog_reload(c->daq);
+            if (rc != 0) {
+                cause = rc > 0 ? FW_WATCHDOG_EXPIRED : FW_WATCHDOG_ERROR;
+                res->daq_err = rc < 0 ? rc : 0;
+            }
+        }
+        fill_row(runlog_next_row(c->log), t, &r, &y, u, diag, ndiag);
+        if (cause != FW_RUNNING) {
+            res->stop_step = k;
+            break;
+        }
+        rt_end_cycle(&per);
+    }
+    res->steps = c->log->n;
+
+    /* End always drives 0 V, whatever happened above. A failed write is retried
+     * once; close() tries again. */
+    if (ops->write_volts(c->daq, 0.0) == 0 || ops->write_volts(c->daq, 0.0) == 0)
+        res->last_voltage = 0.0;
+
+    res->wall_time_s = (double)(rt_now_ns() - t0) * 1e-9;
+    res->overruns = per.overruns;
+    res->worst_latency_ns = per.worst_latency_ns;
+    res->cause = cause == FW_RUNNING ? FW_COMPLETED : cause;
+}

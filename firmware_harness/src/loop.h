@@ -1,0 +1,41 @@
+/* The fixed-rate control loop: read -> convert -> filter -> supervise -> control ->
+ * write -> reload, once per sample, with nothing but arithmetic and DAQ calls inside
+ * the cycle. Whatever ends it, its last DAQ write is 0 V. */
+#ifndef LFJC_FW_LOOP_H
+#define LFJC_FW_LOOP_H
+
+#include "controllers.h"
+#include "daq.h"
+#include "reference.h"
+#include "runlog.h"
+#include "supervisor.h"
+
+typedef struct {
+    const daq_ops *ops;
+    daq_handle *daq;
+    const ctrl_adapter *ctrl;
+    void *ctrl_state;
+    ref_config ref;
+    int ideal;            /* read_state instead of encoders + velocity filter */
+    long n_steps;
+    double T_s;           /* control period the generated code was built for */
+    int paced;
+    long long period_ns;  /* wall-clock pacing period; T_s except in the benchmark */
+    double watchdog_timeout_s;
+    runlog *log;
+} loop_config;
+
+typedef struct {
+    fw_cause cause;
+    int daq_err;          /* backend error code behind a DAQ cause, else 0 */
+    long steps;           /* samples executed (each has a log row) */
+    long stop_step;       /* sample at which a stop cause was raised, or -1 */
+    long overruns;
+    long long worst_latency_ns;
+    double last_voltage;  /* argument of the last successful write */
+    double wall_time_s;
+} loop_result;
+
+void loop_run(const loop_config *c, loop_result *res);
+
+#endif

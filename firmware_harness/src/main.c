@@ -1,0 +1,219 @@
+/* lfjc_fw: the generated controller in a fixed-rate loop against a DAQ backend.
+ * Order: parse -> pick backend and controller -> create the log -> real-time set-up ->
+ * open DAQ -> loop -> 0 V and close -> write log and summary. */
+#define _POSIX_C_SOURCE 200809L
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "cli.h"
+#include "controllers.h"
+#include "daq.h"
+#include "lfjc_api.h"
+#include "loop.h"
+#include "rt.h"
+#include "runlog.h"
+#include "supervisor.h"
+
+#ifndef LFJC_MANIFEST_SHA256
+#define LFJC_MANIFEST_SHA256 NULL /* no manifest.json in the generated tree at configure time */
+#endif
+
+#define FW_RT_PRIORITY 80
+/* The watchdog must outlast a late cycle but stop the motor well before the cart
+ * can cross the track (about 0.5 s at full speed). */
+#define FW_WATCHDOG_MIN_S 0.05
+#define FW_WATCHDOG_PERIODS 10.0
+/* The log buffer lives in RAM for the whole run. */
+#define FW_MAX_LOG_BYTES (2048.0 * 1024.0 * 1024.0)
+
+static int usage_error(const char *msg)
+{
+    fprintf(stderr, "lfjc_fw: %s\n", msg);
+    return FW_EXIT_USAGE;
+}
+
+static int board_known(const daq_ops *ops, const char *board)
+{
+    const char *const *b;
+    for (b = ops->boards; b != NULL && *b != NULL; b++)
+        if (strcmp(*b, board) == 0)
+            return 1;
+    return 0;
+}
+
+int main(int argc, char **argv)
+{
+    fw_options o;
+    char err[512], detail[512];
+    const daq_ops *ops;
+    const char *why;
+    const ctrl_adapter *ctrl;
+    daq_config dcfg;
+    daq_handle *daq = NULL;
+    runlog log;
+    loop_config lc;
+    loop_result res;
+    run_summary sum;
+    long n_steps;
+    const char *realtime = "none";
+    int exit_code, rc;
+
+    if (rt_install_signal_handlers() != 0) {
+        fprintf(stderr, "lfjc_fw: cannot install signal handlers\n");
+        return 1;
+    }
+    if (cli_parse(argc, argv, &o, err, sizeof err) != 0)
+        return usage_error(err);
+    if (o.help) {
+        cli_usage();
+        return 0;
+    }
+
+    switch (daq_lookup(o.daq, &ops, &why)) {
+    case DAQ_FOUND:
+        break;
+    case DAQ_NOT_BUILT:
+        fprintf(stderr, "lfjc_fw: --daq %s: %s\n", o.daq, why);
+        return FW_EXIT_BACKEND_NOT_BUILT;
+    default:
+        snprintf(err, sizeof err, "--daq: unknown backend '%s' (%s)", o.daq, daq_names());
+        return usage_error(err);
+    }
+    if (o.fast && !(ops->caps & DAQ_CAP_UNPACED)) {
+        snprintf(err, sizeof err, "--fast: backend '%s' runs in real time only", ops->name);
+        return usage_error(err);
+    }
+    if (o.ideal && ops->read_state == NULL) {
+        snprintf(err, sizeof err, "--sensor ideal: backend '%s' has no true state to read", ops->name);
+        return usage_error(err);
+    }
+    if (o.fault.kind != DAQ_FAULT_NONE && !(ops->caps & DAQ_CAP_FAULTS)) {
+        snprintf(err, sizeof err, "--fault: backend '%s' cannot inject faults", ops->name);
+        return usage_error(err);
+    }
+    if (o.board != NULL && !(ops->caps & DAQ_CAP_BOARD)) {
+        snprintf(err, sizeof err, "--board: backend '%s' has no boards to choose", ops->name);
+        return usage_error(err);
+    }
+    if (o.board != NULL && !board_known(ops, o.board)) {
+        snprintf(err, sizeof err, "--board: '%s' is not a board of backend '%s'", o.board, ops->name);
+        return usage_error(err);
+    }
+    ctrl = ctrl_lookup(o.controller);
+    if (ctrl == NULL) {
+        snprintf(err, sizeof err, "--controller: unknown controller '%s' (%s)", o.controller,
+                 ctrl_names());
+        return usage_error(err);
+    }
+    /* n = round(duration / T_s), ties to even as Python's round(); checked as a double
+     * first so that a huge duration cannot overflow the cast. */
+    if (nearbyint(o.duration_s / LFJC_T_S) < 1.0 ||
+        nearbyint(o.duration_s / LFJC_T_S) * (RUNLOG_FIXED_COLS + ctrl->ndiag) * sizeof(double) >
+            FW_MAX_LOG_BYTES) {
+        snprintf(err, sizeof err, "--duration: %g s is outside 1 sample .. the in-memory log limit",
+                 o.duration_s);
+        return usage_error(err);
+    }
+    n_steps = (long)nearbyint(o.duration_s / LFJC_T_S);
+    if (o.fault.kind != DAQ_FAULT_NONE && o.fault.step >= n_steps) {
+        snprintf(err, sizeof err, "--fault: step %ld is past the last sample (%ld)", o.fault.step,
+                 n_steps - 1);
+        return usage_error(err);
+    }
+    if (runlog_open(&log, o.log_path, n_steps, ctrl->ndiag, ctrl->diag_names, err, sizeof err) != 0)
+        return usage_error(err);
+
+    /* From here on every path writes 0 V (if the DAQ opened), the log and the summary. */
+    if (!o.fast) {
+        realtime = rt_enter_realtime(FW_RT_PRIORITY);
+        rt_prefault_stack();
+    }
+
+    memset(&dcfg, 0, sizeof dcfg);
+    dcfg.board = o.board;
+    dcfg.fault = o.fault;
+    dcfg.ideal_sensing = o.ideal;
+    detail[0] = '\0';
+    memset(&res, 0, sizeof res);
+    res.stop_step = -1;
+    rc = ops->open(&dcfg, &daq);
+    if (rc != 0) {
+        ops->describe_error(NULL, rc, detail, sizeof detail);
+        res.cause = FW_DAQ_OPEN_ERROR;
+    } else {
+        memset(&lc, 0, sizeof lc);
+        lc.ops = ops;
+        lc.daq = daq;
+        lc.ctrl = ctrl;
+        lc.ctrl_state = ctrl_state_storage();
+        lc.ref.shape = o.shape;
+        lc.ref.frequency_hz = o.frequency_hz;
+        lc.ref.amplitude_m = o.amplitude_m;
+        lc.ref.offset_m = LFJC_REF_OFFSET;
+        lc.ref.T_s = LFJC_T_S;
+        lc.ideal = o.ideal;
+        lc.n_steps = n_steps;
+        lc.T_s = LFJC_T_S;
+        lc.paced = !o.fast;
+        lc.period_ns = (long long)(LFJC_T_S * 1e9 + 0.5);
+        lc.watchdog_timeout_s = FW_WATCHDOG_PERIODS * LFJC_T_S > FW_WATCHDOG_MIN_S
+                                    ? FW_WATCHDOG_PERIODS * LFJC_T_S
+                                    : FW_WATCHDOG_MIN_S;
+        lc.log = &log;
+        loop_run(&lc, &res);
+        if (res.daq_err != 0)
+            ops->describe_error(daq, res.daq_err, detail, sizeof detail);
+        ops->close(daq);
+    }
+
+    exit_code = fw_cause_exit_code(res.cause);
+    if (res.cause == FW_COMPLETED || res.cause == FW_SIGINT || res.cause == FW_SIGTERM)
+        fprintf(stderr, "lfjc_fw: %s after %ld steps; overruns %ld, worst latency %lld ns\n",
+                fw_cause_message(res.cause), res.steps, res.overruns, res.worst_latency_ns);
+    else if (res.stop_step >= 0)
+        fprintf(stderr, "lfjc_fw: stopped at step %ld (t = %.6f s): %s%s%s; 0 V written\n",
+                res.stop_step, (double)res.stop_step * LFJC_T_S, fw_cause_message(res.cause),
+                detail[0] ? ": " : "", detail);
+    else
+        fprintf(stderr, "lfjc_fw: %s%s%s\n", fw_cause_message(res.cause), detail[0] ? ": " : "",
+                detail);
+
+    if (runlog_finish(&log, err, sizeof err) != 0) {
+        fprintf(stderr, "lfjc_fw: %s\n", err);
+        if (exit_code == 0)
+            exit_code = fw_cause_exit_code(FW_LOG_ERROR);
+    }
+    memset(&sum, 0, sizeof sum);
+    sum.config_sha256 = LFJC_CONFIG_SHA256;
+    sum.manifest_sha256 = o.manifest_sha256 != NULL ? o.manifest_sha256 : LFJC_MANIFEST_SHA256;
+    sum.backend = ops->name;
+    sum.board = (ops->caps & DAQ_CAP_BOARD) ? (o.board != NULL ? o.board : ops->boards[0]) : NULL;
+    sum.controller = ctrl->name;
+    sum.sensor = o.ideal ? "ideal" : "rig";
+    sum.reference = o.reference;
+    sum.frequency_hz = o.frequency_hz;
+    sum.amplitude_m = o.amplitude_m;
+    sum.offset_m = LFJC_REF_OFFSET;
+    sum.fault = o.fault_text;
+    sum.T_s = LFJC_T_S;
+    sum.duration_s = o.duration_s;
+    sum.steps = res.steps;
+    sum.stop_step = res.stop_step;
+    sum.overruns = res.overruns;
+    sum.worst_latency_ns = res.worst_latency_ns;
+    sum.paced = !o.fast;
+    sum.realtime = realtime;
+    sum.wall_time_s = res.wall_time_s;
+    sum.last_voltage = res.last_voltage;
+    sum.exit_reason = fw_cause_name(res.cause);
+    sum.exit_code = exit_code;
+    sum.detail = detail[0] ? detail : NULL;
+    if (runlog_write_summary(o.log_path, &sum, err, sizeof err) != 0) {
+        fprintf(stderr, "lfjc_fw: %s\n", err);
+        if (exit_code == 0)
+            exit_code = fw_cause_exit_code(FW_LOG_ERROR);
+    }
+    runlog_free(&log);
+    return exit_code;
+}

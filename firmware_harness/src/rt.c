@@ -1,0 +1,128 @@
+#define _POSIX_C_SOURCE 200809L
+#include "rt.h"
+
+#include <errno.h>
+#include <sched.h>
+#include <signal.h>
+#include <stdio.h>
+#include <string.h>
+#include <sys/mman.h>
+
+#define NS_PER_S 1000000000LL
+
+static volatile sig_atomic_t stop_signal;
+
+static void on_stop_signal(int sig)
+{
+    stop_signal = sig;
+}
+
+int rt_install_signal_handlers(void)
+{
+    struct sigaction sa;
+    memset(&sa, 0, sizeof sa);
+    sa.sa_handler = on_stop_signal;
+    sigemptyset(&sa.sa_mask);
+    sa.sa_flags = 0;
+    if (sigaction(SIGINT, &sa, NULL) != 0 || sigaction(SIGTERM, &sa, NULL) != 0)
+        return -1;
+    return 0;
+}
+
+int rt_stop_signal(void)
+{
+    return (int)stop_signal;
+}
+
+static long long ts_ns(const struct timespec *t)
+{
+    return (long long)t->tv_sec * NS_PER_S + t->tv_nsec;
+}
+
+long long rt_now_ns(void)
+{
+    struct timespec t;
+    clock_gettime(CLOCK_MONOTONIC, &t);
+    return ts_ns(&t);
+}
+
+static void ts_add_ns(struct timespec *t, long long ns)
+{
+    long long total = (long long)t->tv_nsec + ns;
+    t->tv_sec += (time_t)(total / NS_PER_S);
+    t->tv_nsec = (long)(total % NS_PER_S);
+}
+
+void rt_period_start(rt_period *p, long long period_ns, int paced)
+{
+    clock_gettime(CLOCK_MONOTONIC, &p->next);
+    p->period_ns = period_ns;
+    p->paced = paced;
+    p->overruns = 0;
+    p->worst_latency_ns = 0;
+}
+
+int rt_wait(rt_period *p)
+{
+    struct timespec now;
+    long long late;
+    if (!p->paced)
+        return rt_stop_signal();
+    for (;;) {
+        int r;
+        if (rt_stop_signal() != 0)
+            return rt_stop_signal();
+        r = clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &p->next, NULL);
+        if (r == 0)
+            break;
+        if (r != EINTR)
+            break; /* cannot happen with a valid absolute time; do not spin */
+    }
+    clock_gettime(CLOCK_MONOTONIC, &now);
+    late = ts_ns(&now) - ts_ns(&p->next);
+    if (late > p->worst_latency_ns)
+        p->worst_latency_ns = late;
+    return rt_stop_signal();
+}
+
+void rt_end_cycle(rt_period *p)
+{
+    struct timespec now;
+    ts_add_ns(&p->next, p->period_ns);
+    if (!p->paced)
+        return;
+    clock_gettime(CLOCK_MONOTONIC, &now);
+    if (ts_ns(&now) > ts_ns(&p->next))
+        p->overruns++;
+}
+
+const char *rt_enter_realtime(int priority)
+{
+    struct sched_param sp;
+    int lock_err = 0, fifo_err = 0;
+    if (mlockall(MCL_CURRENT | MCL_FUTURE) != 0)
+        lock_err = errno;
+    memset(&sp, 0, sizeof sp);
+    sp.sched_priority = priority;
+    if (sched_setscheduler(0, SCHED_FIFO, &sp) != 0)
+        fifo_err = errno;
+    if (lock_err == 0 && fifo_err == 0)
+        return "SCHED_FIFO+mlockall";
+    fprintf(stderr,
+            "lfjc_fw: note: real-time set-up not permitted (SCHED_FIFO: %s; mlockall: %s); "
+            "continuing with what was granted\n",
+            fifo_err ? strerror(fifo_err) : "ok", lock_err ? strerror(lock_err) : "ok");
+    if (fifo_err == 0)
+        return "SCHED_FIFO";
+    if (lock_err == 0)
+        return "mlockall";
+    return "none";
+}
+
+void rt_prefault_stack(void)
+{
+    volatile unsigned char stack[64 * 1024];
+    size_t i;
+    for (i = 0; i < sizeof stack; i += 1024)
+        stack[i] = 0;
+}

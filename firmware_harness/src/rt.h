@@ -1,0 +1,37 @@
+/* Cyclic-task timing in the style of the Linux RT wiki example: absolute deadlines on
+ * CLOCK_MONOTONIC, one small struct for the period state. Also the optional real-time
+ * set-up and the stop-signal flag. */
+#ifndef LFJC_FW_RT_H
+#define LFJC_FW_RT_H
+
+#include <time.h>
+
+typedef struct {
+    struct timespec next;      /* deadline of the current cycle */
+    long long period_ns;
+    int paced;                 /* 0: --fast, no sleeping, no deadline accounting */
+    long overruns;             /* cycles that finished after the next deadline */
+    long long worst_latency_ns; /* worst wake-up delay past a deadline */
+} rt_period;
+
+void rt_period_start(rt_period *p, long long period_ns, int paced);
+/* Sleeps until the current deadline (retrying on EINTR unless a stop signal came in);
+ * returns the stop signal number, or 0. */
+int rt_wait(rt_period *p);
+/* Ends a cycle: advances the deadline by one period and counts an overrun if it has
+ * already passed. The schedule stays absolute: a late cycle does not shift later ones. */
+void rt_end_cycle(rt_period *p);
+
+/* SIGINT/SIGTERM set a flag (no SA_RESTART, so sleeps return early). */
+int rt_install_signal_handlers(void);
+int rt_stop_signal(void);
+
+/* SCHED_FIFO at the given priority plus mlockall, when permitted. Prints one note to
+ * stderr when not and carries on. Returns a short description for the run summary. */
+const char *rt_enter_realtime(int priority);
+/* Touches stack and heap pages before the loop so that it takes no page faults. */
+void rt_prefault_stack(void);
+
+long long rt_now_ns(void);
+
+#endif

@@ -1,0 +1,105 @@
+#include "supervisor.h"
+
+#include <math.h>
+
+/* Free-running speed at 10 V is about 1.4 m/s; 5 m/s leaves room for the joint cart's
+ * spring oscillation and still flags a slipped encoder within one sample. */
+#define SUP_MAX_SPEED_M_S 5.0
+/* At 0.5 V a free cart moves about 0.07 m/s, three counts per millisecond: no count
+ * change for 0.1 s while driven means a dead encoder or a blocked cart. */
+#define SUP_STALL_VOLTS 0.5
+#define SUP_STALL_TIME_S 0.1
+
+static const struct {
+    int code;
+    const char *name;
+    const char *message;
+} causes[FW_N_CAUSES] = {
+    {0, "running", "running"},
+    {0, "completed", "run completed"},
+    {10, "position_limit", "position limit exceeded"},
+    {11, "sensor_nonfinite", "non-finite sensor value"},
+    {12, "sensor_jump", "implausible sensor jump"},
+    {13, "sensor_stuck", "cart encoder stuck while the motor is driven"},
+    {14, "controller_error", "controller step returned an error"},
+    {15, "controller_nonfinite", "controller returned a non-finite voltage"},
+    {16, "daq_read_error", "DAQ read error"},
+    {17, "daq_write_error", "DAQ write error"},
+    {18, "watchdog_expired", "DAQ watchdog expired"},
+    {19, "watchdog_error", "DAQ watchdog error"},
+    {20, "filter_error", "velocity filter returned an error"},
+    {21, "controller_init_error", "controller initialisation failed"},
+    {4, "daq_open_error", "cannot open the DAQ"},
+    {5, "log_error", "cannot write the log"},
+    {130, "sigint", "interrupted (SIGINT)"},
+    {143, "sigterm", "terminated (SIGTERM)"},
+};
+
+int fw_cause_exit_code(fw_cause c) { return causes[c].code; }
+const char *fw_cause_name(fw_cause c) { return causes[c].name; }
+const char *fw_cause_message(fw_cause c) { return causes[c].message; }
+
+void sup_init(supervisor *s, double T_s)
+{
+    long n = (long)ceil(SUP_STALL_TIME_S / T_s);
+    s->position_limit_m = LFJC_POSITION_LIMIT;
+    s->voltage_limit_v = LFJC_VOLTAGE_LIMIT;
+    s->max_step_m = SUP_MAX_SPEED_M_S * T_s + 2.0 * LFJC_ENCODER_M_PER_COUNT;
+    s->stall_volts = SUP_STALL_VOLTS;
+    s->stall_samples = n < 2 ? 2 : n;
+    s->have_prev = 0;
+    s->prev_pos[0] = s->prev_pos[1] = 0.0;
+    s->prev_u = 0.0;
+    s->frozen = 0;
+    s->frozen_sign = 0;
+}
+
+fw_cause sup_check_measurement(supervisor *s, const lfjc_meas *y)
+{
+    const double pos[2] = {y->x_c, y->x_jc};
+    int i;
+    if (!isfinite(y->x_c) || !isfinite(y->x_jc) || !isfinite(y->v_c) || !isfinite(y->v_jc))
+        return FW_SENSOR_NONFINITE;
+    if (s->have_prev) {
+        for (i = 0; i < 2; i++)
+            if (fabs(pos[i] - s->prev_pos[i]) > s->max_step_m)
+                return FW_SENSOR_JUMP;
+        /* The previous command is what moved (or failed to move) the cart. Only a
+         * drive of one sign counts: chattering about a point can hold the count. */
+        if (fabs(s->prev_u) >= s->stall_volts && pos[0] == s->prev_pos[0]) {
+            int sign = s->prev_u > 0.0 ? 1 : -1;
+            if (s->frozen > 0 && sign != s->frozen_sign)
+                s->frozen = 0;
+            s->frozen_sign = sign;
+            if (++s->frozen >= s->stall_samples)
+                return FW_SENSOR_STUCK;
+        } else {
+            s->frozen = 0;
+        }
+    }
+    for (i = 0; i < 2; i++)
+        if (fabs(pos[i]) > s->position_limit_m)
+            return FW_POSITION_LIMIT;
+    s->prev_pos[0] = pos[0];
+    s->prev_pos[1] = pos[1];
+    s->have_prev = 1;
+    return FW_RUNNING;
+}
+
+fw_cause sup_check_command(supervisor *s, int ctrl_rc, double u, double *u_out)
+{
+    *u_out = 0.0;
+    if (ctrl_rc != 0)
+        return FW_CONTROLLER_ERROR;
+    if (!isfinite(u))
+        return FW_CONTROLLER_NONFINITE;
+    /* The generated step already clamps; clamping again keeps the limit true even
+     * for a controller that does not. */
+    if (u > s->voltage_limit_v)
+        u = s->voltage_limit_v;
+    if (u < -s->voltage_limit_v)
+        u = -s->voltage_limit_v;
+    *u_out = u;
+    s->prev_u = u;
+    return FW_RUNNING;
+}

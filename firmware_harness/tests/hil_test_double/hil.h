@@ -1,0 +1,35 @@
+/* TEST DOUBLE of the Quanser HIL SDK's hil.h: the subset a position loop needs, with
+ * the published signatures. Implemented over the virtual cart in
+ * hil_test_double.c; linked into test executables only. */
+#ifndef LFJC_HIL_TEST_DOUBLE_HIL_H
+#define LFJC_HIL_TEST_DOUBLE_HIL_H
+#include "quanser_types.h"
+#include "quanser_errors.h"
+
+typedef struct tag_card *t_card;
+
+typedef enum tag_encoder_quadrature_mode {
+    ENCODER_QUADRATURE_NONE = 0,
+    ENCODER_QUADRATURE_1X = 1,
+    ENCODER_QUADRATURE_2X = 2,
+    ENCODER_QUADRATURE_4X = 4
+} t_encoder_quadrature_mode;
+
+t_error hil_open(const char *card_type, const char *card_identifier, t_card *card);
+t_error hil_close(t_card card);
+t_error hil_set_encoder_counts(t_card card, const t_uint32 channels[], t_uint32 num_channels,
+                               const t_int32 buffer[]);
+t_error hil_set_encoder_quadrature_mode(t_card card, const t_uint32 channels[], t_uint32 num_channels,
+                                        const t_encoder_quadrature_mode buffer[]);
+t_error hil_set_analog_output_ranges(t_card card, const t_uint32 channels[], t_uint32 num_channels,
+                                     const t_double minimums[], const t_double maximums[]);
+t_error hil_read_encoder(t_card card, const t_uint32 channels[], t_uint32 num_channels, t_int32 buffer[]);
+t_error hil_write_analog(t_card card, const t_uint32 channels[], t_uint32 num_channels,
+                         const t_double buffer[]);
+t_error hil_watchdog_set_analog_expiration_state(t_card card, const t_uint32 channels[],
+                                                 t_uint32 num_channels, const t_double voltages[]);
+t_error hil_watchdog_start(t_card card, t_double timeout);
+t_error hil_watchdog_reload(t_card card);
+t_error hil_watchdog_stop(t_card card);
+t_error hil_watchdog_clear(t_card card);
+#endif

@@ -1,0 +1,347 @@
+/* TEST DOUBLE of the Quanser HIL library, over the virtual cart (lfjc_plant_step).
+ * It records every call, the watchdog expiration state and the last written voltage,
+ * and can inject errors, so that daq_quanser.c runs in ctest without the SDK. Each
+ * encoder read is one sample: the plant advances T_s under the held voltage first. */
+#define _POSIX_C_SOURCE 200809L
+#include "hil.h"
+#include "hil_test_double.h"
+#include "quanser_messages.h"
+
+#include <math.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "lfjc_api.h"
+#include "lfjc_plant.h"
+
+#define HTD_MAX_RECORD 400000L
+
+struct tag_card {
+    int open;
+};
+
+static struct tag_card the_card;
+
+static struct {
+    unsigned char func[HTD_MAX_RECORD];
+    double arg[HTD_MAX_RECORD];
+    long n;       /* calls recorded */
+    long dropped; /* calls past the record's capacity */
+    long count[HTD_N_FUNCS];
+    long fail_nth[HTD_N_FUNCS];
+    long expire_at;
+    int env_read;
+    lfjc_real x[4];
+    double u_held, last_written, expiration;
+    int expired, watchdog_running, reads;
+    int32_t counter_offset[2];
+    int quad[2];
+} td;
+
+static const char *const names[HTD_N_FUNCS] = {
+    "hil_open", "hil_close", "hil_set_encoder_counts", "hil_set_encoder_quadrature_mode",
+    "hil_set_analog_output_ranges", "hil_read_encoder", "hil_write_analog",
+    "hil_watchdog_set_analog_expiration_state", "hil_watchdog_start", "hil_watchdog_reload",
+    "hil_watchdog_stop", "hil_watchdog_clear"};
+
+void htd_reset(void)
+{
+    int i;
+    memset(&td, 0, sizeof td);
+    for (i = 0; i < HTD_N_FUNCS; i++)
+        td.fail_nth[i] = -1;
+    td.expire_at = -1;
+    td.last_written = NAN; /* nothing written yet */
+    td.expiration = NAN;
+    the_card.open = 0;
+}
+
+static void read_env(void)
+{
+    const char *s;
+    if (td.env_read)
+        return;
+    td.env_read = 1;
+    if ((s = getenv("LFJC_HIL_TEST_DOUBLE_FAIL")) != NULL) {
+        const char *at = strchr(s, '@');
+        int i;
+        for (i = 0; at != NULL && i < HTD_N_FUNCS; i++)
+            if (strlen(names[i]) == (size_t)(at - s) && strncmp(names[i], s, (size_t)(at - s)) == 0)
+                td.fail_nth[i] = atol(at + 1);
+    }
+    if ((s = getenv("LFJC_HIL_TEST_DOUBLE_EXPIRE_AT")) != NULL)
+        td.expire_at = atol(s);
+}
+
+static int initialised;
+
+/* Records a call; returns the injected error for it, or 0. */
+static t_error record(htd_func f, double arg)
+{
+    long nth;
+    if (!initialised) {
+        htd_reset();
+        initialised = 1;
+    }
+    read_env();
+    nth = td.count[f]++;
+    if (td.n < HTD_MAX_RECORD) {
+        td.func[td.n] = (unsigned char)f;
+        td.arg[td.n] = arg;
+        td.n++;
+    } else {
+        td.dropped++;
+    }
+    return td.fail_nth[f] == nth ? -QERR_INJECTED_BY_TEST_DOUBLE : 0;
+}
+
+void htd_fail_call(htd_func func, long nth)
+{
+    if (!initialised) {
+        htd_reset();
+        initialised = 1;
+    }
+    td.env_read = 1; /* programmatic injection wins over the environment */
+    td.fail_nth[func] = nth;
+}
+
+void htd_expire_at_reload(long nth)
+{
+    if (!initialised) {
+        htd_reset();
+        initialised = 1;
+    }
+    td.env_read = 1;
+    td.expire_at = nth;
+}
+
+long htd_n_calls(void) { return td.n; }
+htd_func htd_call(long i) { return (htd_func)td.func[i]; }
+double htd_call_arg(long i) { return td.arg[i]; }
+long htd_count(htd_func func) { return td.count[func]; }
+const char *htd_func_name(htd_func func) { return names[func]; }
+double htd_last_written_volts(void) { return td.last_written; }
+double htd_expiration_volts(void) { return td.expiration; }
+int htd_quadrature_mode(int channel) { return td.quad[channel]; }
+int htd_card_open(void) { return the_card.open; }
+
+static int check_card(t_card card)
+{
+    return card == &the_card && the_card.open;
+}
+
+t_error hil_open(const char *card_type, const char *card_identifier, t_card *card)
+{
+    t_error r = record(HTD_OPEN, 0.0);
+    (void)card_identifier;
+    if (r < 0)
+        return r;
+    if (strcmp(card_type, "q2_usb") != 0 && strcmp(card_type, "q8_usb") != 0 &&
+        strcmp(card_type, "qpid_e") != 0)
+        return -QERR_INVALID_CARD_TYPE;
+    the_card.open = 1;
+    *card = &the_card;
+    return 0;
+}
+
+static void write_trace(void)
+{
+    const char *path = getenv("LFJC_HIL_TEST_DOUBLE_TRACE");
+    FILE *f;
+    long i;
+    if (path == NULL)
+        return;
+    f = fopen(path, "w");
+    if (f == NULL)
+        return;
+    for (i = 0; i < td.n; i++)
+        fprintf(f, "%s %.17g\n", names[td.func[i]], td.arg[i]);
+    fprintf(f, "# last_written_volts %.17g\n", td.last_written);
+    fprintf(f, "# expiration_volts %.17g\n", td.expiration);
+    fprintf(f, "# output_volts %.17g\n", td.u_held);
+    fprintf(f, "# reloads %ld\n", td.count[HTD_WD_RELOAD]);
+    fprintf(f, "# reads %ld\n", td.count[HTD_READ_ENCODER]);
+    fprintf(f, "# writes %ld\n", td.count[HTD_WRITE_ANALOG]);
+    fprintf(f, "# quadrature %d %d\n", td.quad[0], td.quad[1]);
+    fprintf(f, "# watchdog_running_at_close %d\n", td.watchdog_running);
+    fprintf(f, "# dropped %ld\n", td.dropped);
+    fclose(f);
+}
+
+t_error hil_close(t_card card)
+{
+    t_error r = record(HTD_CLOSE, 0.0);
+    if (!check_card(card))
+        return -QERR_CARD_NOT_OPEN;
+    if (r < 0)
+        return r;
+    the_card.open = 0;
+    write_trace();
+    return 0;
+}
+
+static int32_t counts_of(double x_m)
+{
+    return (int32_t)nearbyint(x_m / LFJC_ENCODER_M_PER_COUNT);
+}
+
+t_error hil_set_encoder_counts(t_card card, const t_uint32 ch[], t_uint32 n, const t_int32 buffer[])
+{
+    t_error r = record(HTD_SET_ENCODER_COUNTS, n > 0 ? buffer[0] : 0);
+    t_uint32 i;
+    if (!check_card(card))
+        return -QERR_CARD_NOT_OPEN;
+    if (r < 0)
+        return r;
+    for (i = 0; i < n; i++)
+        if (ch[i] < 2)
+            td.counter_offset[ch[i]] = buffer[i] - counts_of(td.x[ch[i]]);
+    return 0;
+}
+
+t_error hil_set_encoder_quadrature_mode(t_card card, const t_uint32 ch[], t_uint32 n,
+                                        const t_encoder_quadrature_mode mode[])
+{
+    t_error r = record(HTD_SET_QUADRATURE, n > 0 ? (double)mode[0] : 0);
+    t_uint32 i;
+    if (!check_card(card))
+        return -QERR_CARD_NOT_OPEN;
+    if (r < 0)
+        return r;
+    for (i = 0; i < n; i++)
+        if (ch[i] < 2)
+            td.quad[ch[i]] = (int)mode[i];
+    return 0;
+}
+
+t_error hil_set_analog_output_ranges(t_card card, const t_uint32 ch[], t_uint32 n,
+                                     const t_double mins[], const t_double maxs[])
+{
+    t_error r = record(HTD_SET_OUTPUT_RANGES, n > 0 ? maxs[0] : 0);
+    (void)ch;
+    (void)mins;
+    if (!check_card(card))
+        return -QERR_CARD_NOT_OPEN;
+    return r;
+}
+
+t_error hil_read_encoder(t_card card, const t_uint32 ch[], t_uint32 n, t_int32 buffer[])
+{
+    t_error r = record(HTD_READ_ENCODER, 0.0);
+    t_uint32 i;
+    if (!check_card(card))
+        return -QERR_CARD_NOT_OPEN;
+    if (td.reads++ > 0) {
+        lfjc_real next[4];
+        lfjc_plant_step(td.x, (lfjc_real)td.u_held, next);
+        memcpy(td.x, next, sizeof next);
+    }
+    if (r < 0)
+        return r;
+    for (i = 0; i < n; i++)
+        buffer[i] = ch[i] < 2 ? counts_of(td.x[ch[i]]) + td.counter_offset[ch[i]] : 0;
+    return 0;
+}
+
+t_error hil_write_analog(t_card card, const t_uint32 ch[], t_uint32 n, const t_double buffer[])
+{
+    t_error r = record(HTD_WRITE_ANALOG, n > 0 ? buffer[0] : 0);
+    (void)ch;
+    if (!check_card(card))
+        return -QERR_CARD_NOT_OPEN;
+    if (r < 0)
+        return r;
+    if (td.expired)
+        return -QERR_WATCHDOG_EXPIRED_TD; /* outputs held at the expiration state */
+    if (n > 0) {
+        td.last_written = buffer[0];
+        td.u_held = buffer[0];
+    }
+    return 0;
+}
+
+t_error hil_watchdog_set_analog_expiration_state(t_card card, const t_uint32 ch[], t_uint32 n,
+                                                 const t_double volts[])
+{
+    t_error r = record(HTD_WD_SET_EXPIRATION, n > 0 ? volts[0] : 0);
+    (void)ch;
+    if (!check_card(card))
+        return -QERR_CARD_NOT_OPEN;
+    if (r < 0)
+        return r;
+    if (n > 0)
+        td.expiration = volts[0];
+    return 0;
+}
+
+t_error hil_watchdog_start(t_card card, t_double timeout)
+{
+    t_error r = record(HTD_WD_START, timeout);
+    if (!check_card(card))
+        return -QERR_CARD_NOT_OPEN;
+    if (r < 0)
+        return r;
+    td.watchdog_running = 1;
+    return 0;
+}
+
+t_error hil_watchdog_reload(t_card card)
+{
+    long nth = td.count[HTD_WD_RELOAD];
+    t_error r = record(HTD_WD_RELOAD, 0.0);
+    if (!check_card(card))
+        return -QERR_CARD_NOT_OPEN;
+    if (r < 0)
+        return r;
+    if (td.expire_at == nth) {
+        /* The card drives its expiration state and ignores writes until cleared. */
+        td.expired = 1;
+        td.u_held = td.expiration;
+    }
+    return td.expired ? 0 : 1;
+}
+
+t_error hil_watchdog_stop(t_card card)
+{
+    t_error r = record(HTD_WD_STOP, 0.0);
+    if (!check_card(card))
+        return -QERR_CARD_NOT_OPEN;
+    if (r < 0)
+        return r;
+    td.watchdog_running = 0;
+    return 0;
+}
+
+t_error hil_watchdog_clear(t_card card)
+{
+    t_error r = record(HTD_WD_CLEAR, 0.0);
+    if (!check_card(card))
+        return -QERR_CARD_NOT_OPEN;
+    if (r < 0)
+        return r;
+    /* Like the vendor's generated init code expects: clearing a watchdog that has not
+     * expired reports QERR_HIL_WATCHDOG_CLEAR. */
+    if (!td.expired)
+        return -QERR_HIL_WATCHDOG_CLEAR;
+    td.expired = 0;
+    return 0;
+}
+
+t_error msg_get_error_messageA(const char *locale, t_error error_code, char *buffer, size_t length)
+{
+    const char *text;
+    (void)locale;
+    switch (-error_code) {
+    case QERR_INJECTED_BY_TEST_DOUBLE: text = "error injected by the HIL test double"; break;
+    case QERR_CARD_NOT_OPEN: text = "card not open (HIL test double)"; break;
+    case QERR_INVALID_CARD_TYPE: text = "invalid card type (HIL test double)"; break;
+    case QERR_WATCHDOG_EXPIRED_TD: text = "watchdog expired, write ignored (HIL test double)"; break;
+    case QERR_HIL_WATCHDOG_CLEAR: text = "watchdog not expired, nothing to clear (HIL test double)"; break;
+    default: text = "unknown error (HIL test double)"; break;
+    }
+    if (length > 0)
+        snprintf(buffer, length, "%s", text);
+    return 0;
+}

@@ -1,0 +1,35 @@
+/* TEST DOUBLE of the Quanser HIL library: inspection and fault-injection hooks that
+ * tests use to check what daq_quanser.c did to the "card". Test executables only. */
+#ifndef LFJC_HIL_TEST_DOUBLE_H
+#define LFJC_HIL_TEST_DOUBLE_H
+
+/* Function ids in the call record. */
+typedef enum {
+    HTD_OPEN, HTD_CLOSE, HTD_SET_ENCODER_COUNTS, HTD_SET_QUADRATURE, HTD_SET_OUTPUT_RANGES,
+    HTD_READ_ENCODER, HTD_WRITE_ANALOG, HTD_WD_SET_EXPIRATION, HTD_WD_START, HTD_WD_RELOAD,
+    HTD_WD_STOP, HTD_WD_CLEAR, HTD_N_FUNCS
+} htd_func;
+
+/* Forget all calls and injected faults; the virtual cart returns to rest. */
+void htd_reset(void);
+/* Call number nth (0-based) of func returns an injected error. */
+void htd_fail_call(htd_func func, long nth);
+/* Reload number nth (0-based) reports that the watchdog had already expired. */
+void htd_expire_at_reload(long nth);
+
+long htd_n_calls(void);
+htd_func htd_call(long i);
+double htd_call_arg(long i); /* volts written / expiration volts / timeout, else 0 */
+long htd_count(htd_func func);
+const char *htd_func_name(htd_func func);
+double htd_last_written_volts(void);
+double htd_expiration_volts(void);
+int htd_quadrature_mode(int channel);
+int htd_card_open(void);
+
+/* Environment (for runs of the whole program as a subprocess):
+ *   LFJC_HIL_TEST_DOUBLE_FAIL=FUNC@N    e.g. hil_read_encoder@50
+ *   LFJC_HIL_TEST_DOUBLE_EXPIRE_AT=N    reload N reports expiry
+ *   LFJC_HIL_TEST_DOUBLE_TRACE=PATH     hil_close writes the call record there:
+ *       one "name arg" line per call, then "# key value" summary lines. */
+#endif

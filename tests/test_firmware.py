@@ -1,0 +1,81 @@
+"""The firmware harness: its C tests (ctest) pass, and the generated loop it runs on the
+virtual cart agrees with the Python simulation of the same law."""
+
+import json
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from lfjc import harness
+from lfjc.derive import CONTROLLERS, build_controller
+from lfjc.logs import log_metrics, read_log
+from lfjc.metrics import compute_metrics
+from lfjc.sim import ClosedLoop
+
+pytestmark = pytest.mark.skipif(shutil.which("cmake") is None or shutil.which("gcc") is None,
+                                reason="firmware tests need cmake and gcc: apt-get install cmake gcc")
+
+
+@pytest.fixture(scope="module")
+def fw_build(tmp_path_factory):
+    d = tmp_path_factory.mktemp("fw")
+    binary = harness.build(build_dir=d)
+    return d, binary
+
+
+def test_ctest_suite_passes(fw_build):
+    d, _ = fw_build
+    p = subprocess.run(["ctest", "--test-dir", str(d), "--output-on-failure", "-j2"], capture_output=True,
+                       text=True, timeout=600)
+    tail = "\n".join(p.stdout.strip().splitlines()[-15:])
+    assert p.returncode == 0, f"ctest failed:\n{tail}\n{p.stderr[-2000:]}"
+    assert "100% tests passed" in p.stdout, tail
+
+
+def _run_fw(binary, tmp_path, ctrl, ref, sensor, duration):
+    log = tmp_path / f"{ctrl}_{ref}_{sensor}.csv"
+    p = subprocess.run([str(binary), "--daq", "sim", "--controller", ctrl, "--reference", ref, "--duration",
+                        str(duration), "--log", str(log), "--fast", "--sensor", sensor],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    return log
+
+
+@pytest.mark.parametrize("ctrl", CONTROLLERS)
+def test_fast_ideal_run_matches_python_simulation(cfg, fw_build, tmp_path, ctrl):
+    _, binary = fw_build
+    log = _run_fw(binary, tmp_path, ctrl, "sine", "ideal", 10.0)
+    cols = read_log(log)
+    res = ClosedLoop(cfg, build_controller(ctrl, cfg), "ideal").run("sine", 10.0)
+    n = min(res.t.size, cols["t"].size)
+    assert n >= 9999, n
+    dx = max(np.max(np.abs(cols[k][:n] - res.x[:n, i])) for i, k in enumerate(("x_c", "x_jc", "v_c", "v_jc")))
+    assert dx <= 1e-9, f"{ctrl}: harness and Python trajectories differ by {dx:.3e}"
+    assert np.max(np.abs(cols["u"][:n] - res.u[:n])) <= 1e-6
+    side = json.loads((tmp_path / f"{log.name}.json").read_text()) if (tmp_path / f"{log.name}.json").exists() \
+        else json.loads(log.with_suffix(".json").read_text())
+    assert side["last_voltage"] == 0.0 and side["exit_reason"]
+
+
+@pytest.mark.parametrize("ctrl", CONTROLLERS)
+@pytest.mark.parametrize("ref", ("square", "sine"))
+def test_rig_sensing_itae_within_one_percent_of_python(cfg, fw_build, tmp_path, ctrl, ref):
+    _, binary = fw_build
+    fw = log_metrics(read_log(_run_fw(binary, tmp_path, ctrl, ref, "rig", 10.0)), square=(ref == "square"))
+    res = ClosedLoop(cfg, build_controller(ctrl, cfg), "rig").run(ref, 10.0)
+    py = compute_metrics(res.t, res.ref[:, 0], res.x[:, 0], res.x[:, 1], res.u)
+    for k in ("itae_xc", "itae_xjc"):
+        assert fw[k] == pytest.approx(py[k], rel=0.01), f"{ctrl}/{ref} {k}: harness {fw[k]:.5g}, Python {py[k]:.5g}"
+
+
+def test_lfjc_run_refuses_a_config_generated_c_was_not_made_from(tmp_path, default_text):
+    other = tmp_path / "other.toml"
+    other.write_text(default_text.replace("K_s = 363.0", "K_s = 400.0"))
+    p = subprocess.run([sys.executable, "-m", "lfjc.cli", "run", "--daq", "sim", "--controller", "agdi",
+                        "--reference", "sine", "--duration", "1", "--log", str(tmp_path / "x.csv"), "--config",
+                        str(other)], capture_output=True, text=True)
+    assert p.returncode == 2 and "lfjc codegen --config" in p.stderr, p.stderr
+    assert not (tmp_path / "x.csv").exists()
