@@ -60,7 +60,8 @@ def run_demo(out: Path, config=None, say=print) -> int:
                 return 1
             fw = log_metrics(read_log(log), square=(ref == "square"))
             sim = loop.run(ref, duration)
-            py = compute_metrics(sim.t, sim.ref[:, 0], sim.x[:, 0], sim.x[:, 1], sim.u, ref == "square")
+            # Both from the measured positions: the harness logs only what it measured.
+            py = compute_metrics(sim.t, sim.ref[:, 0], sim.y[:, 0], sim.y[:, 1], sim.u, ref == "square")
             rows.append((ctrl, ref, fw, py))
             say(f"      {ctrl:4s} {ref:6s}  ITAE x_c {fw['itae_xc']:.4g}  x_jc {fw['itae_xjc']:.4g} m s^2  "
                 f"(Python: {py['itae_xc']:.4g}, {py['itae_xjc']:.4g})  -> {log}")
@@ -79,9 +80,8 @@ def run_demo(out: Path, config=None, say=print) -> int:
         "",
         "## The generated loop in the firmware harness (virtual cart, sensing as on the rig)",
         "",
-        "ITAE in m s^2 over the logged samples; the Python column is `lfjc simulate --sensor rig` of the "
-        "same law. The harness logs what it measured (quantized positions, estimated velocities), the "
-        "simulator logs the true state, so small differences are expected.",
+        "ITAE in m s^2 over the logged samples, from the measured (encoder-quantized) positions in both "
+        "columns; the Python column is the simulator's `--sensor rig` run of the same law.",
         "",
         "| controller | reference | ITAE x_c harness | ITAE x_c Python | ITAE x_jc harness | ITAE x_jc Python | "
         "peak abs(u) (V) |",

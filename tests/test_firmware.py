@@ -66,7 +66,9 @@ def test_rig_sensing_itae_within_one_percent_of_python(cfg, fw_build, tmp_path, 
     _, binary = fw_build
     fw = log_metrics(read_log(_run_fw(binary, tmp_path, ctrl, ref, "rig", 10.0)), square=(ref == "square"))
     res = ClosedLoop(cfg, build_controller(ctrl, cfg), "rig").run(ref, 10.0)
-    py = compute_metrics(res.t, res.ref[:, 0], res.x[:, 0], res.x[:, 1], res.u)
+    # The harness logs what it measured (encoder positions), so compare with what the
+    # simulated controller measured, not the simulator's true state.
+    py = compute_metrics(res.t, res.ref[:, 0], res.y[:, 0], res.y[:, 1], res.u)
     for k in ("itae_xc", "itae_xjc"):
         assert fw[k] == pytest.approx(py[k], rel=0.01), f"{ctrl}/{ref} {k}: harness {fw[k]:.5g}, Python {py[k]:.5g}"
 

@@ -1,0 +1,111 @@
+"""C code generation: the simulated CasADi Functions emitted as C into ``generated_c/``.
+
+:func:`generate` is a pure function of the config and the controller names: it returns the
+whole tree as ``{relative path: bytes}`` (no timestamps, no absolute paths), so regenerating
+is byte-for-byte reproducible and the drift check is a comparison of two dicts.
+
+Layout (``single/`` repeats everything with ``lfjc_real = float``)::
+
+    lfjc_api.h                      types + config constants
+    lfjc_plant.{h,c}                lfjc_plant_step (virtual cart)
+    lfjc_vfilter.{h,c}              velocity filter
+    lfjc_<name>.{h,c}               controller API (lqr, gdi, agdi)
+    lfjc_<x>_casadi.{h,c}           CasADi's raw code behind each API (private);
+    lfjc_<name>_p_casadi.{h,c}      the runtime-gain variants, apart so that a gain change
+                                    leaves them byte-identical (an incremental build skips them)
+    manifest.json                   what produced the tree and the SHA-256 of every file
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+import casadi as ca
+
+from lfjc.codegen import wrappers
+from lfjc.codegen.casadi_c import CASADI_OPTIONS, casadi_sources
+from lfjc.codegen.functions import controller_functions, plant_functions, vfilter_functions_c
+from lfjc.config import PROJECT_ROOT
+from lfjc.derive import CONTROLLERS, build_controller
+from lfjc.model import PARAM_NAMES, param_vector
+from lfjc.model.sensor import NZ as VF_NZ
+
+DEFAULT_OUT = PROJECT_ROOT / "generated_c"
+MANIFEST = "manifest.json"
+PRECISIONS = {"double": "", "float": "single/"}
+
+# Flags the generated files are built with in the tests (lfjc.codegen.build); recorded in the manifest
+# so a build outside this project knows them.
+CFLAGS = {
+    "wrappers": ["-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror"],
+    "casadi": ["-std=c99", "-Wall", "-Wextra", "-Wno-unused-parameter", "-Werror"],
+    "single_extra": ["-Wdouble-promotion", "-Wfloat-conversion"],
+    # No fused multiply-adds: the C then rounds exactly like the simulator (bit-identical on
+    # the host; FMA-capable targets such as a Cortex-M4F otherwise differ in the last bits).
+    "exact": ["-ffp-contract=off"],
+}
+
+__all__ = ["generate", "build_laws", "DEFAULT_OUT", "MANIFEST", "CFLAGS", "CONTROLLERS"]
+
+
+def build_laws(cfg, controllers=CONTROLLERS):
+    """The :class:`ControllerLaw` of each named controller, in the given order."""
+    return [build_controller(name, cfg) for name in controllers]
+
+
+def _functions(cfg, laws):
+    """``{file stem: [Functions]}`` of every CasADi file, built once for both precisions."""
+    pf, vf = plant_functions(cfg), vfilter_functions_c(cfg)
+    groups = {"lfjc_plant_casadi": [pf["step"], pf["step_p"]],
+              "lfjc_vfilter_casadi": [vf["init"], vf["step"]]}
+    for law in laws:
+        fs = controller_functions(law, cfg)
+        # Two files: a gain change rewrites only the one with the gains baked in.
+        groups[f"lfjc_{law.name}_casadi"] = [fs["init"], fs["step"]]
+        groups[f"lfjc_{law.name}_p_casadi"] = [fs["init_p"], fs["step_p"]]
+    return groups
+
+
+def _tree_for(cfg, laws, groups, real: str) -> dict[str, str]:
+    files = {"lfjc_api.h": wrappers.api_header(cfg, real, ca.__version__)}
+    for stem, functions in groups.items():
+        files.update(casadi_sources(stem, functions, real))
+    files["lfjc_plant.h"] = wrappers.plant_header(PARAM_NAMES, param_vector(cfg), real)
+    files["lfjc_plant.c"] = wrappers.plant_source(PARAM_NAMES)
+    files["lfjc_vfilter.h"] = wrappers.vfilter_header(VF_NZ)
+    files["lfjc_vfilter.c"] = wrappers.vfilter_source()
+    for law in laws:
+        files[f"lfjc_{law.name}.h"] = wrappers.controller_header(law, real)
+        files[f"lfjc_{law.name}.c"] = wrappers.controller_source(law)
+    return files
+
+
+def generate(cfg, controllers=CONTROLLERS) -> dict[str, bytes]:
+    """The whole generated tree for ``cfg`` as ``{relative posix path: bytes}``."""
+    controllers = tuple(controllers)
+    unknown = [c for c in controllers if c not in CONTROLLERS]
+    if unknown or not controllers:
+        raise ValueError(f"controllers must be some of {', '.join(CONTROLLERS)}, got {controllers}")
+    laws = build_laws(cfg, controllers)
+    groups = _functions(cfg, laws)
+    files: dict[str, bytes] = {}
+    for real, sub in PRECISIONS.items():
+        for rel, text in _tree_for(cfg, laws, groups, real).items():
+            files[sub + rel] = text.encode("utf-8")
+    manifest = {
+        "generator": "lfjc codegen",
+        "casadi_version": ca.__version__,
+        "config": {"name": Path(cfg.path).name, "sha256": cfg.sha256},
+        "options": {
+            "controllers": list(controllers),
+            "precisions": {real: sub or "./" for real, sub in PRECISIONS.items()},
+            "casadi": CASADI_OPTIONS,
+            "gains": "constants in lfjc_<name>_step, runtime vector in lfjc_<name>_step_p",
+            "cflags": CFLAGS,
+        },
+        "files": {rel: hashlib.sha256(data).hexdigest() for rel, data in sorted(files.items())},
+    }
+    files[MANIFEST] = (json.dumps(manifest, indent=2, sort_keys=True) + "\n").encode("utf-8")
+    return files

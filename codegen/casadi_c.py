@@ -1,0 +1,92 @@
+"""CasADi's own C for a group of Functions, in double or in single precision.
+
+CasADi writes the file; this module only reads it back (so nothing depends on where it was
+written) and, for single precision, rewrites what CasADi leaves in double: with
+``casadi_real=float`` it still prints constants as double literals and calls ``sin``,
+``sqrt``, ``fmax``..., which would promote every expression to double and back. Constants
+become the nearest float with an ``f`` suffix and math calls their ``...f`` forms, so the
+result compiles clean under ``-Wdouble-promotion -Wfloat-conversion``.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import tempfile
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+# Every option is recorded in the manifest. avoid_stack stays off: with it CasADi moves its
+# temporaries into the caller's work array, which the wrappers (no global mutable state)
+# would hold on their own stack anyway; it saved no stack (AGDI step on a Cortex-M4: 432 B
+# with it, 280 B without) and cost ~25 % speed, because every temporary must then go through
+# memory (the work array may alias the outputs). Either way every frame has a fixed size.
+CASADI_OPTIONS = {"with_header": True, "verbose": False, "avoid_stack": False, "main": False}
+
+REALS = ("double", "float")
+
+# C99 <math.h> functions that have an f-suffixed float version.
+_MATH = ("sin", "cos", "tan", "asin", "acos", "atan", "atan2", "sinh", "cosh", "tanh",
+         "asinh", "acosh", "atanh", "exp", "expm1", "log", "log1p", "log10", "sqrt", "cbrt",
+         "pow", "fabs", "floor", "ceil", "round", "trunc", "fmod", "remainder", "fmin", "fmax",
+         "copysign", "hypot", "erf", "erfc")
+_MATH_CALL = re.compile(r"\b(" + "|".join(_MATH) + r")\s*\(")
+# A decimal floating literal not touching an identifier or another number.
+_FLOAT_LITERAL = re.compile(
+    r"(?<![\w.])((?:\d+\.\d*|\.\d+)(?:[eE][+-]?\d+)?|\d+[eE][+-]?\d+)(?![\w.])")
+
+
+def c_double(v: float) -> str:
+    """Shortest C double literal that reads back as ``v`` exactly."""
+    s = repr(float(v))
+    if not np.isfinite(v):
+        raise ValueError(f"cannot emit non-finite constant {v!r}")
+    return s if any(c in s for c in ".e") else s + ".0"
+
+
+def c_float(v: float) -> str:
+    """Shortest C float literal (``f`` suffix) that reads back as ``float32(v)`` exactly."""
+    if not np.isfinite(v):
+        raise ValueError(f"cannot emit non-finite constant {v!r}")
+    s = str(np.float32(v))
+    if not any(c in s for c in ".e"):
+        s += ".0"
+    return s + "f"
+
+
+def to_single(src: str) -> str:
+    """CasADi C generated with ``casadi_real=float`` with its double literals and calls made float.
+
+    Comment lines are left alone (they hold the CasADi version number).
+    """
+    out = []
+    for line in src.splitlines(keepends=True):
+        stripped = line.lstrip()
+        if stripped.startswith(("/*", "*", "//")):
+            out.append(line)
+            continue
+        line = _FLOAT_LITERAL.sub(lambda m: c_float(float(m.group(1))), line)
+        line = _MATH_CALL.sub(lambda m: m.group(1) + "f(", line)
+        out.append(line)
+    return "".join(out)
+
+
+def casadi_sources(stem: str, functions, real: str = "double") -> dict[str, str]:
+    """``{stem.c: text, stem.h: text}``: CasADi's C for ``functions`` (all in one file).
+
+    The Functions' names are the exported C symbols, so they must be unique across every
+    file linked into one program; CasADi prefixes its internal symbols with ``stem``.
+    """
+    if real not in REALS:
+        raise ValueError(f"real must be one of {', '.join(REALS)}, got {real!r}")
+    cg = ca.CodeGenerator(f"{stem}.c", dict(CASADI_OPTIONS, casadi_real=real))
+    for f in functions:
+        cg.add(f)
+    with tempfile.TemporaryDirectory(prefix="lfjc-casadi-") as tmp:
+        cg.generate(tmp + os.sep)
+        files = {name: Path(tmp, name).read_text(encoding="utf-8") for name in (f"{stem}.c", f"{stem}.h")}
+    if real == "float":
+        files = {name: to_single(text) for name, text in files.items()}
+    return files

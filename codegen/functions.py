@@ -1,0 +1,73 @@
+"""The CasADi Functions that are emitted as C, named by the C symbols they become.
+
+Each is built from the one definition the simulator runs (``lfjc.model``, ``lfjc.derive``),
+only renamed so the symbols of all files can be linked into one program:
+
+    lfjc_<name>_casadi_init   (y0[4], ref0[5])        -> z0[nz]          gains as constants
+    lfjc_<name>_casadi_step   (y[4], ref[5], z)       -> (u, z_next, diag)
+    lfjc_<name>_p_casadi_init (y0, ref0, p[np])       -> z0              gains as an input
+    lfjc_<name>_p_casadi_step (y, ref, z, p)          -> (u, z_next, diag)
+    lfjc_plant_casadi_step    (x[4], u)               -> x_next[4]
+    lfjc_plant_casadi_step_p  (x[4], u, theta[13])    -> x_next[4]
+    lfjc_vfilter_casadi_init  (pos[2])                -> z[4]
+    lfjc_vfilter_casadi_step  (pos[2], z[4])          -> (vel[2], z_next[4])
+
+``u`` is saturated at the voltage limit exactly as ``lfjc.sim`` does after the controller,
+so the C command is the simulated one.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+
+from lfjc.derive import ControllerLaw
+from lfjc.model import plant_step, plant_step_parametric
+from lfjc.model.sensor import vfilter_functions
+
+
+def _sx(f: ca.Function) -> ca.Function:
+    return f if f.is_a("SXFunction") else f.expand()
+
+
+def renamed(f: ca.Function, name: str) -> ca.Function:
+    """``f`` as an SX Function called ``name`` (same inputs, outputs and their names)."""
+    f = _sx(f)
+    args = f.sx_in()
+    return ca.Function(name, args, f.call(args), f.name_in(), f.name_out())
+
+
+def controller_functions(law: ControllerLaw, cfg) -> dict[str, ca.Function]:
+    """The four controller Functions keyed ``init``, ``step``, ``init_p``, ``step_p``."""
+    base, base_p = f"lfjc_{law.name}_casadi", f"lfjc_{law.name}_p_casadi"
+    step, init = _sx(law.step), _sx(law.init)
+    y = ca.SX.sym("y", 4)
+    ref = ca.SX.sym("ref", 5)
+    z = ca.SX.sym("z", law.nz)
+    p = ca.SX.sym("p", law.n_p)
+    lim = cfg.limits.voltage_limit
+    u, z_next, diag = step(y, ref, z, p)
+    u = ca.fmin(ca.fmax(u, -lim), lim)
+    step_p = ca.Function(f"{base_p}_step", [y, ref, z, p], [u, z_next, diag],
+                         ["y", "ref", "z", "p"], ["u", "z_next", "diag"])
+    init_p = ca.Function(f"{base_p}_init", [y, ref, p], [init(y, ref, p)],
+                         ["y0", "ref0", "p"], ["z0"])
+    # Gains substituted as numbers, so CasADi folds them into the constants of the C.
+    gains = ca.DM(law.p)
+    step_c = ca.Function(f"{base}_step", [y, ref, z], step_p(y, ref, z, gains),
+                         ["y", "ref", "z"], ["u", "z_next", "diag"])
+    init_c = ca.Function(f"{base}_init", [y, ref], [init_p(y, ref, gains)], ["y0", "ref0"], ["z0"])
+    return {"init": init_c, "step": step_c, "init_p": init_p, "step_p": step_p}
+
+
+def plant_functions(cfg) -> dict[str, ca.Function]:
+    """``step`` (parameters of the config as constants) and ``step_p`` (theta as an input)."""
+    T_s, n = cfg.sampling.T_s, cfg.sampling.rk4_substeps
+    return {"step": renamed(plant_step(cfg, T_s, n), "lfjc_plant_casadi_step"),
+            "step_p": renamed(plant_step_parametric(T_s, n), "lfjc_plant_casadi_step_p")}
+
+
+def vfilter_functions_c(cfg) -> dict[str, ca.Function]:
+    vf = cfg.velocity_filter
+    init, step = vfilter_functions(vf.cutoff_hz, vf.zeta, cfg.sampling.T_s)
+    return {"init": renamed(init, "lfjc_vfilter_casadi_init"),
+            "step": renamed(step, "lfjc_vfilter_casadi_step")}
