@@ -12,7 +12,6 @@ import math
 
 import casadi as ca
 import numpy as np
-from scipy.signal import cont2discrete
 
 NZ = 4  # two filter states per cart
 
@@ -22,6 +21,7 @@ def filter_matrices(cutoff_hz: float, zeta: float, T_s: float):
 
     Continuous realisation: xi1' = xi2, xi2' = -wc^2 xi1 - 2 zeta wc xi2 + p, v = wc^2 xi2.
     """
+    from scipy.signal import cont2discrete  # imported here: scipy.signal costs ~1 s to load
     wc = 2 * math.pi * cutoff_hz
     A = np.array([[0.0, 1.0], [-wc**2, -2 * zeta * wc]])
     B = np.array([[0.0], [1.0]])

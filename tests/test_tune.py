@@ -1,0 +1,120 @@
+"""`lfjc tune` and `lfjc sensitivity`: the tuner improves the cost within its constraints,
+writes a config that loads and reproduces the tuned gains, and rejects bad input in one line."""
+
+import json
+
+import numpy as np
+import pytest
+
+from lfjc.cli import main
+from lfjc.config import load_config, parse_config
+from lfjc.derive import build_controller
+from lfjc.model import PARAM_NAMES, param_vector
+from lfjc.tune import UNCERTAIN_PARAMS, UNCERTAINTY, TuneError, sample_plants, tune
+
+SHORT = "0.6"
+
+
+def _one_line_error(capsys, argv):
+    rc = main(argv)
+    err = capsys.readouterr().err.strip()
+    assert rc == 2, f"exit code {rc}, stderr: {err}"
+    assert err.startswith("lfjc: error: ") and "\n" not in err, err
+    return err
+
+
+def test_tune_lqr_improves_cost_and_writes_loadable_config(tmp_path, capsys):
+    out = tmp_path / "tuned.toml"
+    rc = main(["tune", "--controller", "lqr", "--scenario", "sine", "--duration", SHORT,
+               "--max-iter", "30", "--out", str(out), "--json"])
+    assert rc == 0, capsys.readouterr().err
+    r = json.loads(capsys.readouterr().out)
+    assert r["cost"] < r["cost0"], r
+    assert r["rho"] <= r["rho_max"]
+    assert r["metrics"]["sine"]["peak_u"] <= 10.0 + 1e-12
+    cfg = load_config(out)
+    pb, vb = r["tuned"]["lqr.position_budget"][1], r["tuned"]["lqr.velocity_budget"][1]
+    assert cfg.lqr.position_budget == pytest.approx(pb) and cfg.lqr.velocity_budget == pytest.approx(vb)
+    # every bound holds
+    assert 0.002 / 10 * (1 - 1e-9) <= pb <= 0.002 * 10 and 0.1 / 10 * (1 - 1e-9) <= vb <= 0.1 * 10
+
+
+def test_tune_two_loop_maps_every_tuned_gain_to_its_config_key(cfg):
+    r = tune(cfg, "gdi", "sine", duration=0.3, max_iter=3)
+    tuned_cfg = parse_config(r.config_text, "<tuned>")
+    law = build_controller("gdi", tuned_cfg)
+    np.testing.assert_allclose(law.p, r.p, rtol=1e-12)
+    assert r.cost <= r.cost0
+    assert all(k.split(".")[0] in ("two_loop", "agdi") for k in r.keys)
+    held = [n for n, v in zip(law.param_names, build_controller("gdi", cfg).p) if v == 0]
+    assert sorted(r.held) == sorted(held)
+
+
+def test_bad_bounds_are_one_line_errors(tmp_path, capsys):
+    out = str(tmp_path / "t.toml")
+    base = ["tune", "--controller", "gdi", "--scenario", "sine", "--duration", "0.2", "--out", out]
+    assert "lower bound" in _one_line_error(capsys, base + ["--bound", "c1=200:100"])
+    assert "outside its bounds" in _one_line_error(capsys, base + ["--bound", "c1=1:2"])
+    assert "NAME=LO:HI" in _one_line_error(capsys, base + ["--bound", "c1:1:2"])
+    assert "no gain" in _one_line_error(capsys, base + ["--bound", "nope=1:2"])
+    assert not (tmp_path / "t.toml").exists()
+
+
+def test_infeasible_start_is_a_one_line_error(tmp_path, capsys):
+    out = str(tmp_path / "t.toml")
+    err = _one_line_error(capsys, ["tune", "--controller", "lqr", "--scenario", "sine", "--duration",
+                                   "0.2", "--rms-limit", "0.001", "--out", out])
+    assert "infeasible start" in err
+    assert not (tmp_path / "t.toml").exists()
+
+
+def test_unstable_start_is_rejected(cfg):
+    bad = cfg.replace("two_loop", c1=5000.0)  # inner loop far beyond what 1 kHz sampling supports
+    from lfjc.diffsim import spectral_radius
+    assert spectral_radius(bad, build_controller("gdi", bad)) > 1
+    with pytest.raises(TuneError, match="infeasible start"):
+        tune(bad, "gdi", "sine", duration=0.2, max_iter=2)
+
+
+def test_robust_plants_are_seeded_and_inside_the_box(cfg):
+    a, b = sample_plants(cfg, 16, seed=3), sample_plants(cfg, 16, seed=3)
+    np.testing.assert_array_equal(a, b)
+    th0 = param_vector(cfg)
+    ratio = a / th0[:, None]
+    for i, n in enumerate(PARAM_NAMES):
+        if n in UNCERTAIN_PARAMS:
+            assert np.all(np.abs(ratio[i] - 1) <= UNCERTAINTY) and np.ptp(ratio[i]) > 0, n
+        else:
+            np.testing.assert_array_equal(ratio[i], 1.0, err_msg=n)
+
+
+def test_robust_tune_runs_and_reports_the_mean(cfg):
+    r = tune(cfg, "lqr", "sine", robust=2, duration=0.3, max_iter=5)
+    assert r.settings["robust"] == 2 and np.isfinite(r.cost) and r.cost <= r.cost0
+
+
+def test_sensitivity_json_is_ranked_and_covers_gains_and_plant(capsys):
+    assert main(["sensitivity", "--controller", "lqr", "--reference", "sine", "--duration", SHORT,
+                 "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    names = [r["name"] for r in d["rows"]]
+    assert set(PARAM_NAMES) <= set(names) and {"K_xc", "K_xjc", "K_vc", "K_vjc"} <= set(names)
+    keys = [max(abs(r["s_xc"]), abs(r["s_xjc"])) for r in d["rows"]]
+    assert keys == sorted(keys, reverse=True)
+
+
+def test_tuned_compare_takes_each_controller_from_its_own_config(tmp_path, capsys, cfg):
+    from lfjc.config import DEFAULT_CONFIG
+    slow = tmp_path / "lqr.toml"
+    slow.write_text(cfg.replace("lqr", position_budget=0.02).to_toml())
+    d = str(DEFAULT_CONFIG)
+    rc = main(["tuned-compare", "--lqr", str(slow), "--gdi", d, "--agdi", d, "--twin", "none",
+               "--duration", "0.3", "--out", str(tmp_path / "cmp")])
+    assert rc == 0, capsys.readouterr().err
+    res = json.loads((tmp_path / "cmp" / "tuned_compare.json").read_text())
+    rows = res["rows"]
+    assert set(rows) == {"default", "tuned", "tuned_rig"}
+    # the LQR row of "tuned" comes from the gentler config, GDI/AGDI equal the defaults
+    assert rows["tuned"]["sine"]["LQR"]["itae_xjc"] > rows["default"]["sine"]["LQR"]["itae_xjc"]
+    assert rows["tuned"]["sine"]["GDI"] == rows["default"]["sine"]["GDI"]
+    assert (tmp_path / "cmp" / "tuned_compare.md").read_text().startswith("T = 0.3 s")
