@@ -138,6 +138,324 @@ def cmd_codegen(args) -> int:
     return 0
 
 
+def cmd_analyze(args) -> int:
+    from lfjc.logs import log_metrics, read_log
+
+    plot = _check_out_path(args.plot) if args.plot else None
+    cols = read_log(args.log)
+    m = log_metrics(cols)
+    if plot:
+        from lfjc.plots import plot_log
+        plot_log(cols, str(args.log), plot)
+    _print_metrics(m, args.json, {"log": str(args.log)})
+    return 0
+
+
+def cmd_build(args) -> int:
+    from lfjc import harness
+
+    binary = harness.build(quiet=not args.verbose)
+    print(f"built {binary}")
+    return 0
+
+
+def _generated_config_sha256() -> str:
+    import re
+
+    from lfjc.harness import GENERATED_DIR
+    api = GENERATED_DIR / "lfjc_api.h"
+    if not api.exists():
+        raise UsageError(f"{api} not found: run 'lfjc codegen' first")
+    m = re.search(r'#define\s+LFJC_CONFIG_SHA256\s+"([0-9a-f]+)"', api.read_text())
+    return m.group(1) if m else ""
+
+
+def cmd_run(args) -> int:
+    from lfjc import harness
+
+    cfg = _load(args)
+    if cfg.sha256 != _generated_config_sha256():
+        raise UsageError(f"generated_c/ was not generated from {cfg.path}: run 'lfjc codegen --config "
+                         f"{cfg.path}' and 'lfjc build' first")
+    log = _check_out_path(args.log)
+    fw = ["--daq", args.daq, "--controller", args.controller, "--reference", args.reference,
+          "--duration", repr(args.duration), "--log", str(log), "--sensor", args.sensor]
+    if args.board:
+        fw += ["--board", args.board]
+    if args.frequency is not None:
+        fw += ["--frequency", repr(args.frequency)]
+    if args.amplitude is not None:
+        fw += ["--amplitude", repr(args.amplitude)]
+    if args.fast:
+        fw.append("--fast")
+    if args.fault:
+        fw += ["--fault", args.fault]
+    sha = harness.manifest_sha256()
+    if sha:
+        fw += ["--manifest-sha256", sha]
+    return harness.run(fw)
+
+
+def cmd_pil(args) -> int:
+    from lfjc import pil
+    from lfjc.metrics import compute_metrics
+    from lfjc.sim import write_csv
+
+    cfg = _load(args)
+    log = _check_out_path(args.log)
+    why = pil.missing_tools()
+    if why:
+        raise UsageError(why)
+    res = pil.run_pil(cfg, args.controller, args.reference, args.duration, args.precision,
+                      frequency=args.frequency, amplitude=args.amplitude, timeout=args.timeout)
+    s = res.sim
+    m = compute_metrics(s.t, s.ref[:, 0], s.x[:, 0], s.x[:, 1], s.u, args.reference == "square")
+    if not all(math.isfinite(v) for v in (m["itae_xc"], m["itae_xjc"], m["peak_u"])):
+        print(f"lfjc: error: the {args.controller} PIL run produced non-finite values", file=sys.stderr)
+        return 1
+    write_csv(pil.csv_result(res), log)
+    n = res.step_instructions
+    mcu = {"mcu_step_instructions_mean": float(n.mean()), "mcu_step_instructions_max": int(n.max()),
+           "mcu_stack_bytes": res.stack_used}
+    _print_metrics(m, args.json, {"controller": args.controller, "reference": args.reference,
+                                  "sensor": "ideal", "precision": args.precision, **mcu})
+    if not args.json:
+        print(f"MCU ({pil.MACHINE}, {args.precision}): lfjc_{args.controller}_step {n.mean():.0f} instructions "
+              f"mean, {n.max()} max; stack {res.stack_used} bytes")
+    return 0
+
+
+def cmd_demo(args) -> int:
+    from pathlib import Path
+
+    from lfjc.demo import run_demo
+    return run_demo(Path(args.out), args.config)
+
+
+def _twin_config(args):
+    """The config with ``--twin`` applied (``'none'``: as is)."""
+    from lfjc.twin import apply_twin_overlay, default_twin_overlay
+
+    cfg = _load(args)
+    overlay = getattr(args, "twin", None)
+    if overlay is None:
+        overlay = default_twin_overlay()
+    return cfg if str(overlay) == "none" else apply_twin_overlay(cfg, overlay)
+
+
+def _out_dir(path):
+    from pathlib import Path
+
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise UsageError(f"--out {str(p)!r} is not a directory")
+    if not p.parent.is_dir():
+        raise UsageError(f"output directory {str(p.parent)!r} does not exist")
+    p.mkdir(exist_ok=True)
+    return p
+
+
+def cmd_identify(args) -> int:
+    from lfjc.identify import identify, read_log, write_config
+
+    cfg = _load(args)
+    out = _check_out_path(args.out)
+    log = read_log(args.log)
+    friction = {"on": True, "off": False}.get(args.friction)
+    if friction is None:  # auto: fit friction when the config's twin has it enabled
+        friction = cfg.twin.coulomb_c > 0 or cfg.twin.coulomb_jc > 0
+    if friction and (cfg.twin.coulomb_c == 0 or cfg.twin.coulomb_jc == 0):
+        cfg = cfg.replace("twin", coulomb_c=cfg.twin.coulomb_c or 0.1, coulomb_jc=cfg.twin.coulomb_jc or 0.1)
+    try:
+        ident = identify(cfg, log, friction=friction, interval=args.interval)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    print(f"log {log.path}: {log.t.size} samples, T_s = {log.T_s:g} s, positions from "
+          f"{','.join(log.position_columns)}")
+    print(ident.report())
+    if not ident.success:
+        print(f"lfjc: error: identification did not converge ({ident.status}); nothing written",
+              file=sys.stderr)
+        return 1
+    write_config(cfg, ident, log, out)
+    print(f"wrote {out}")
+    return 0
+
+
+def cmd_montecarlo(args) -> int:
+    from lfjc.montecarlo import run_montecarlo, summary_table, write_outputs
+
+    cfg = _twin_config(args)
+    out = _out_dir(args.out)
+    res = run_montecarlo(cfg, args.controllers, args.reference, args.runs, args.spread, args.seed,
+                         args.duration, args.jobs, progress=not args.quiet)
+    files = write_outputs(res, out)
+    print(summary_table(res), end="")
+    print(f"{len(res.factors)} plants x {len(res.runs)} controllers in {res.wall_time:.1f} s "
+          f"(of which compiling {res.compile_time:.1f} s); wrote {', '.join(f.name for f in files)} to {out}")
+    return 0
+
+
+def cmd_twin_compare(args) -> int:
+    from lfjc.twin_compare import run_twin_compare, tables_markdown, write_twin_compare
+
+    cfg = _twin_config(args)
+    out = _out_dir(args.out)
+    runs = run_twin_compare(cfg, args.duration)
+    write_twin_compare(runs, cfg, out)
+    print(tables_markdown(runs, cfg), end="")
+    if args.ablation:
+        from lfjc.twin_compare import ablation_markdown, run_ablation
+        text = ablation_markdown(run_ablation(cfg, args.duration), cfg)
+        (out / "twin_ablation.md").write_text(text)
+        print(text, end="")
+    print(f"wrote {out}/twin_tables.md, twin_metrics.json, twin_square.png, twin_sine.png and the twin CSV logs")
+    return 0
+
+
+def _spread(text):
+    v = _nonneg_float("--spread")(text)
+    if v >= 1:
+        raise argparse.ArgumentTypeError(f"--spread must be in [0, 1), got {text!r}")
+    return v
+
+
+def _count(name):
+    def conv(text):
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer, got {text!r}") from None
+        if v < 1:
+            raise argparse.ArgumentTypeError(f"{name} must be >= 1, got {text!r}")
+        return v
+    return conv
+
+
+def cmd_sensitivity(args) -> int:
+    from lfjc.sensitivity import format_table, sensitivities, to_json
+
+    cfg = _load(args)
+    if args.duration is not None and args.duration * cfg.sampling.sample_rate < 2:
+        raise UsageError(f"--duration {args.duration:g} s is shorter than two samples")
+    info, rows = sensitivities(cfg, args.controller, args.reference, args.duration, path=args.path)
+    if args.json:
+        print(json.dumps(to_json(info, rows), sort_keys=True))
+    else:
+        print(format_table(info, rows))
+    return 0
+
+
+def _bound_spec(text):
+    """``NAME=LO:HI`` for ``lfjc tune --bound``."""
+    try:
+        name, rng = text.split("=", 1)
+        lo, hi = (float(v) for v in rng.split(":"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--bound must look like NAME=LO:HI, got {text!r}") from None
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        raise argparse.ArgumentTypeError(f"--bound {name}: bounds must be finite, got {text!r}")
+    return name.strip(), (lo, hi)
+
+
+def cmd_tune(args) -> int:
+    from lfjc.config import parse_config
+    from lfjc.tune import TuneError, tune, write_atomic
+
+    cfg = _load(args)
+    out = _check_out_path(args.out)
+    sim_cfg = cfg
+    if args.twin is not None and args.path != "twin":
+        raise UsageError("--twin applies only with --path twin")
+    if args.path == "twin" and args.twin != "none":
+        from lfjc.twin import apply_twin_overlay, default_twin_overlay
+        sim_cfg = apply_twin_overlay(cfg, default_twin_overlay() if args.twin is None else args.twin)
+    bounds = dict(args.bound or [])
+    if len(bounds) != len(args.bound or []):
+        raise UsageError("--bound given twice for the same gain")
+    try:
+        r = tune(cfg, args.controller, args.scenario, robust=args.robust, seed=args.seed,
+                 w_xc=args.weight_xc, bound_factor=args.bound_factor, bounds=bounds,
+                 rms_limit=args.rms_limit, max_iter=args.max_iter, duration=args.duration,
+                 verbose=args.verbose, path=args.path, sim_cfg=sim_cfg)
+    except TuneError as exc:
+        raise UsageError(str(exc)) from None
+    parse_config(r.config_text, str(out))  # the output must load before it is written
+    write_atomic(r.config_text, out)
+    if args.json:
+        print(json.dumps({
+            "controller": r.controller, "out": str(out), "status": r.status, "success": r.success,
+            "iterations": r.iterations, "wall_s": r.wall_s, "cost0": r.cost0, "cost": r.cost,
+            "tuned": {k: [a, b] for k, a, b in zip(r.keys, r.v0.tolist(), r.v.tolist())},
+            "held": r.held, "metrics0": r.metrics0, "metrics": r.metrics, "rho0": r.rho0,
+            "rho": r.rho, "rho_max": r.rho_max, "settings": r.settings,
+            "rejected_trial_points": r.rejected, "evaluations": r.evaluations,
+            "units": {"itae": "m s^2", "u": "V", "T": "s"}}, sort_keys=True))
+        return 0
+    print(f"{r.controller}: IPOPT {r.status} after {r.iterations} iterations, {r.wall_s:.1f} s; "
+          f"cost {r.cost0:.6g} -> {r.cost:.6g}; wrote {out}")
+    for k, a, b in zip(r.keys, r.v0, r.v):
+        print(f"  {k:<36} {a:>12.6g} -> {b:<12.6g}")
+    if r.held:
+        print("  held (default 0, no --bound): " + ", ".join(r.held))
+    T = r.settings["duration_s"]
+    for s in ("square", "sine"):
+        m0, m1 = r.metrics0[s], r.metrics[s]
+        print(f"  {s:<6} T = {T:g} s  ITAE x_c {m0['itae_xc']:.5g} -> {m1['itae_xc']:.5g} m s^2   "
+              f"ITAE x_jc {m0['itae_xjc']:.5g} -> {m1['itae_xjc']:.5g} m s^2   "
+              f"RMS u {m0['rms_u']:.3g} -> {m1['rms_u']:.3g} V")
+    print(f"  spectral radius of the linearized loop {r.rho0:.6f} -> {r.rho:.6f} (limit {r.rho_max:.6f})")
+    return 0
+
+
+def cmd_compare(args) -> int:
+    import time
+    from pathlib import Path
+
+    from lfjc.compare import run_compare
+
+    cfg = _load(args)
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {str(out)!r} exists and is not a directory")
+    t0 = time.perf_counter()
+    res = run_compare(cfg, out, duration=args.duration, sensor=args.sensor)
+    wall = time.perf_counter() - t0
+    for sc in ("square", "sine"):
+        for lab in ("LQR", "GDI", "AGDI"):
+            m = res["sim"][sc][lab]
+            print(f"{sc:6s} {lab:4s} ITAE x_c = {m['itae_xc']:.4g}  ITAE x_jc = {m['itae_xjc']:.4g} "
+                  f"m s^2  peak |u| = {m['peak_u']:.3g} V")
+    print(f"wrote {out}/results.json, report.md and 4 figures in {wall:.2f} s")
+    return 0
+
+
+def cmd_tuned_compare(args) -> int:
+    from pathlib import Path
+
+    from lfjc.config import load_config
+    from lfjc.tune import tuned_compare, tuned_compare_markdown, write_atomic
+
+    configs = {"lqr": load_config(args.lqr), "gdi": load_config(args.gdi), "agdi": load_config(args.agdi)}
+    baseline = _load(args)
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {str(out)!r} exists and is not a directory")
+    overlay = None
+    if args.twin != "none":
+        from lfjc.twin import apply_twin_overlay, default_twin_overlay
+        overlay = default_twin_overlay() if args.twin is None else Path(args.twin)
+        apply_twin_overlay(baseline, overlay)  # a bad overlay fails here, before any run
+    out.mkdir(parents=True, exist_ok=True)
+    res = tuned_compare(configs, baseline, args.duration, overlay, out / "runs")
+    md = tuned_compare_markdown(res)
+    write_atomic(md, out / "tuned_compare.md")
+    write_atomic(json.dumps(res, indent=2) + "\n", out / "tuned_compare.json")
+    print(md, end="")
+    print(f"wrote {out}/tuned_compare.md and tuned_compare.json")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from lfjc.derive import CONTROLLERS
     from lfjc.reference import EXCITATION_KINDS, KINDS
@@ -159,6 +477,36 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
     s.set_defaults(func=cmd_simulate)
 
+    a = sub.add_parser("analyze", help="metrics (and a figure) of a run log from simulate or run")
+    a.add_argument("log", help="CSV log whose header starts t,r,x_c,x_jc,v_c,v_jc,u")
+    a.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
+    a.add_argument("--plot", help="PNG figure to write")
+    a.set_defaults(func=cmd_analyze)
+
+    b = sub.add_parser("build", help="configure and build the firmware harness into build/fw")
+    b.add_argument("--verbose", action="store_true", help="show the compiler output")
+    b.set_defaults(func=cmd_build)
+
+    r = sub.add_parser("run", help="run the generated loop in the firmware harness")
+    r.add_argument("--daq", choices=("sim", "quanser"), required=True)
+    r.add_argument("--board", choices=("q2_usb", "q8_usb", "qpid_e"), help="Quanser board (with --daq quanser)")
+    r.add_argument("--controller", choices=CONTROLLERS, required=True)
+    r.add_argument("--reference", choices=("square", "sine"), required=True)
+    r.add_argument("--frequency", type=_positive_float("--frequency"), help="Hz (default: config)")
+    r.add_argument("--amplitude", type=_nonneg_float("--amplitude"), help="m (default: config)")
+    r.add_argument("--duration", type=_positive_float("--duration"), required=True, help="s")
+    r.add_argument("--log", required=True, help="CSV log to write (sidecar LOG.json beside it)")
+    r.add_argument("--fast", action="store_true", help="unpaced (simulation only)")
+    r.add_argument("--sensor", choices=SENSORS, default="rig", help="virtual cart only: ideal state or as on the rig")
+    r.add_argument("--fault", help="virtual cart only: KIND@STEP fault injection")
+    r.add_argument("--config", help="the config generated_c/ was generated from (checked)")
+    r.set_defaults(func=cmd_run)
+
+    d = sub.add_parser("demo", help="regenerate, build, run the generated loops on the virtual cart, report")
+    d.add_argument("--out", default="out/demo", help="report directory (default out/demo)")
+    d.add_argument("--config", help="TOML config (default configs/lfjc_default.toml)")
+    d.set_defaults(func=cmd_demo)
+
     g = sub.add_parser("codegen", help="generate the C of the controllers, plant and filter")
     g.add_argument("--config", help="TOML config (default configs/lfjc_default.toml)")
     g.add_argument("--out", help="directory to (re)write (default generated_c/ of the project)")
@@ -167,16 +515,126 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--check", action="store_true",
                    help="write nothing; exit 1 naming the files that differ from a fresh generation")
     g.set_defaults(func=cmd_codegen)
+
+    sn = sub.add_parser("sensitivity", help="ranked normalized ITAE sensitivities to gains and plant parameters")
+    sn.add_argument("--controller", choices=CONTROLLERS, required=True)
+    sn.add_argument("--reference", choices=("square", "sine"), required=True)
+    sn.add_argument("--duration", type=_positive_float("--duration"), help="s (default: config)")
+    sn.add_argument("--config", help="TOML config (default configs/lfjc_default.toml)")
+    sn.add_argument("--json", action="store_true", help="print the table as one JSON object")
+    sn.add_argument("--path", choices=("ideal", "twin"), default="ideal",
+                    help="differentiable loop: ideal sensor, or the twin of the config's [twin] section with quantization as noise")
+    sn.set_defaults(func=cmd_sensitivity)
+
+    tu = sub.add_parser("tune", help="tune a controller's gains with IPOPT through the closed loop")
+    tu.add_argument("--controller", choices=CONTROLLERS, required=True)
+    tu.add_argument("--scenario", choices=("square", "sine", "both"), default="both")
+    tu.add_argument("--robust", type=int, default=0, metavar="N",
+                    help="mean cost over N plants from the +/-20%% box on K_s, m_jc, B_eq, B_eqjc")
+    tu.add_argument("--seed", type=int, default=0, help="seed of the --robust plants (default 0)")
+    tu.add_argument("--weight-xc", type=_nonneg_float("--weight-xc"), default=1.0,
+                    help="cost weight of ITAE x_c against ITAE x_jc (default 1)")
+    tu.add_argument("--bound-factor", type=_positive_float("--bound-factor"), default=10.0,
+                    help="every gain bounded to [v0/F, v0*F] (default 10)")
+    tu.add_argument("--bound", type=_bound_spec, action="append", metavar="NAME=LO:HI",
+                    help="explicit bounds for one gain (repeatable); required to tune a gain whose default is 0")
+    tu.add_argument("--rms-limit", type=_positive_float("--rms-limit"), help="V: constrain the RMS voltage")
+    tu.add_argument("--max-iter", type=int, default=200, help="IPOPT iteration budget (default 200)")
+    tu.add_argument("--duration", type=_positive_float("--duration"), help="s (default: config)")
+    tu.add_argument("--config", help="TOML config to start from (default configs/lfjc_default.toml)")
+    tu.add_argument("--out", required=True, help="tuned TOML config to write")
+    tu.add_argument("--json", action="store_true", help="print the result as one JSON object")
+    tu.add_argument("--verbose", action="store_true", help="show IPOPT's iteration log")
+    tu.add_argument("--path", choices=("ideal", "twin"), default="ideal",
+                    help="loop simulated in the cost: ideal sensor (default), or the twin's sensing, "
+                         "delay and friction with quantization as noise (nominal plant)")
+    tu.add_argument("--twin", help="with --path twin: [twin] overlay TOML (default configs/twin_rig.toml; "
+                                   "its mismatch factors are not used), or 'none'")
+    tu.set_defaults(func=cmd_tune)
+
+    tc2 = sub.add_parser("tuned-compare", help="each controller from its own tuned config, through lfjc compare "
+                                               "(and the twin), beside the default gains")
+    tc2.add_argument("--lqr", required=True, help="tuned config of the LQR (from lfjc tune)")
+    tc2.add_argument("--gdi", required=True, help="tuned config of GDI")
+    tc2.add_argument("--agdi", required=True, help="tuned config of AGDI")
+    tc2.add_argument("--config", help="baseline (untuned) config (default configs/lfjc_default.toml)")
+    tc2.add_argument("--twin", help="[twin] overlay TOML (default configs/twin_rig.toml), or 'none'")
+    tc2.add_argument("--duration", type=_positive_float("--duration"), help="s (default: config)")
+    tc2.add_argument("--out", required=True, help="output directory (created if missing)")
+    tc2.set_defaults(func=cmd_tuned_compare)
+
+    i = sub.add_parser("identify", help="fit K_s, m_jc, B_eq, B_eqjc (and friction) to a run log")
+    i.add_argument("log", help="CSV log whose header starts t,r,x_c,x_jc,v_c,v_jc,u")
+    i.add_argument("--config", help="starting config (default configs/lfjc_default.toml)")
+    i.add_argument("--out", required=True, help="identified config (complete TOML) to write")
+    i.add_argument("--friction", choices=("auto", "on", "off"), default="auto",
+                   help="also fit the Coulomb forces (auto: when the config's [twin] has friction)")
+    i.add_argument("--interval", type=_count("--interval"), default=50,
+                   help="samples per multiple-shooting interval (default 50)")
+    i.set_defaults(func=cmd_identify)
+
+    mc = sub.add_parser("montecarlo", help="robustness: N sampled plants x controllers on the twin")
+    mc.add_argument("--out", required=True, help="directory for montecarlo.{csv,md,json,png}")
+    mc.add_argument("--config", help="TOML config (default configs/lfjc_default.toml)")
+    mc.add_argument("--twin", default="none",
+                    help="[twin] overlay TOML, or 'none' (default: the config's [twin] as is)")
+    mc.add_argument("--runs", type=_count("--runs"), default=1000, help="sampled plants (default 1000)")
+    mc.add_argument("--spread", type=_spread, default=0.2,
+                    help="K_s, m_jc, B_eq, B_eqjc each x U[1-s, 1+s] (default 0.2)")
+    mc.add_argument("--seed", type=int, default=0, help="seed of the sampled plants (default 0)")
+    mc.add_argument("--reference", choices=KINDS, default="sine")
+    mc.add_argument("--duration", type=_positive_float("--duration"), help="s (default: config)")
+    mc.add_argument("--controllers", type=_controller_list, default=CONTROLLERS,
+                    help=f"comma-separated subset of {','.join(CONTROLLERS)} (default all)")
+    mc.add_argument("--jobs", type=_count("--jobs"), help="threads (default: the number of cores)")
+    mc.add_argument("--quiet", action="store_true", help="no progress bar")
+    mc.set_defaults(func=cmd_montecarlo)
+
+    tc = sub.add_parser("twin-compare", help="Tables 3-4 analogue: LQR, GDI, AGDI on the rig-like twin")
+    tc.add_argument("--out", required=True, help="directory for the tables, figures and logs")
+    tc.add_argument("--config", help="TOML config (default configs/lfjc_default.toml)")
+    tc.add_argument("--twin", help="[twin] overlay TOML (default configs/twin_rig.toml), or 'none'")
+    tc.add_argument("--duration", type=_positive_float("--duration"), help="s (default: config)")
+    tc.add_argument("--ablation", action="store_true",
+                    help="also run each twin effect alone (twin_ablation.md)")
+    tc.set_defaults(func=cmd_twin_compare)
+
+    c = sub.add_parser("compare", help="LQR, GDI and AGDI on the paper's scenarios (Tables 1-2, "
+                                       "Figs. 4-6) and the equal-effort sweep")
+    c.add_argument("--config", help="TOML config (default configs/lfjc_default.toml)")
+    c.add_argument("--duration", type=_positive_float("--duration"), help="s (default: config)")
+    c.add_argument("--sensor", choices=SENSORS, default="ideal")
+    c.add_argument("--out", required=True, help="output directory (created if missing)")
+    c.set_defaults(func=cmd_compare)
+
+    pl = sub.add_parser("pil", help="processor in the loop: the controller on an emulated Cortex-M4F (QEMU), "
+                                    "the plant on the host")
+    pl.add_argument("--controller", choices=CONTROLLERS, required=True)
+    pl.add_argument("--reference", choices=("square", "sine"), required=True)
+    pl.add_argument("--frequency", type=_positive_float("--frequency"), help="Hz (default: config)")
+    pl.add_argument("--amplitude", type=_nonneg_float("--amplitude"), help="m (default: config)")
+    pl.add_argument("--duration", type=_positive_float("--duration"), required=True, help="s")
+    pl.add_argument("--precision", choices=("double", "single"), default="double",
+                    help="generated_c/ (double) or generated_c/single/ (float) on the MCU")
+    pl.add_argument("--log", required=True, help="CSV log to write (columns of simulate, then "
+                                                 "mcu_step_instructions)")
+    pl.add_argument("--timeout", type=_positive_float("--timeout"), default=30.0,
+                    help="s, longest wait for the emulated MCU before QEMU is killed (default 30)")
+    pl.add_argument("--config", help="the config generated_c/ was generated from (checked)")
+    pl.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
+    pl.set_defaults(func=cmd_pil)
     return ap
 
 
 def main(argv=None) -> int:
     from lfjc.config import ConfigError
+    from lfjc.harness import HarnessError
+    from lfjc.logs import LogError
 
     try:
         args = build_parser().parse_args(argv)
         return args.func(args)
-    except (UsageError, ConfigError) as exc:
+    except (UsageError, ConfigError, LogError, HarnessError) as exc:
         print(f"lfjc: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -154,6 +154,11 @@ class LQRGains:
     discrete: bool = flag("discrete Riccati at T_s (true) or continuous (false)")
 
 
+def _hurwitz_kappa(v):
+    # s^4 + 4a s^3 + 6a^2 s^2 + 4a^3 s + kappa a^4 is Hurwitz for 0 < kappa < 5 (Routh)
+    return None if 0 < v < 5 else "must be in (0, 5) for a stable prefilter"
+
+
 @dataclass(frozen=True)
 class TwoLoopGains:
     """The two-loop GDI law shared by GDI and AGDI (formulation note, sections 2-3).
@@ -168,6 +173,8 @@ class TwoLoopGains:
     c3: float = num("1/s", _positive, "outer loop, error-rate coefficient")
     c4: float = num("1/s^2", _positive, "outer loop, error coefficient")
     w: float = num("-", _nonnegative, "outer-loop cart-priority weight (0 = load priority)")
+    cart_row_reference: str = choice("shaped", "raw",
+                                     doc="reference of the outer loop's cart row: r_f or r")
     deviation: str = choice("linear", "quadratic", doc="error function: x - x_d or n (x - x_d)^2")
     n_inner: float = num("1/m", _positive, "quadratic deviation scale, inner loop")
     n_outer: float = num("1/m", _positive, "quadratic deviation scale, outer loop")
@@ -187,6 +194,8 @@ class TwoLoopGains:
     prefilter_acceleration: float = num("m/s^2", _positive,
                                         "governed prefilter: limit of the r_f'' set-point")
     prefilter_jerk: float = num("m/s^3", _positive, "governed prefilter: limit of the r_f''' set-point")
+    prefilter_position_factor: float = num("-", _hurwitz_kappa,
+                                           "governed prefilter: braking-curve slope at r, in a/4")
 
 
 @dataclass(frozen=True)
@@ -226,7 +235,7 @@ class AGDIGains:
 class TwinParams:
     """Rig-like options of the digital twin (formulation note section 5), all off by default.
 
-    Friction is Coulomb friction with a smooth sign, ``F = F_C tanh(v / coulomb_velocity)``
+    Friction is Coulomb friction with a smooth sign, ``F = F_C v / sqrt(v^2 + coulomb_velocity^2)``
     (smooth so that RK4 and the identification's derivatives stay well defined); the viscous
     part is the plant's ``B_eq`` / ``B_eqjc`` (a second viscous coefficient could not be told
     apart from it). A mismatch factor multiplies the config value in the simulated plant only;
@@ -236,7 +245,7 @@ class TwinParams:
 
     coulomb_c: float = num("N", _nonnegative, "Coulomb friction force on the cart")
     coulomb_jc: float = num("N", _nonnegative, "Coulomb friction force on the joint cart")
-    coulomb_velocity: float = num("m/s", _positive, "smooth sign: tanh(v / coulomb_velocity)")
+    coulomb_velocity: float = num("m/s", _positive, "smooth sign: v / sqrt(v^2 + coulomb_velocity^2)")
     computation_delay: bool = flag("apply the command computed at sample k at sample k+1")
     noise_std: float = num("m", _nonnegative, "white Gaussian noise on both measured positions")
     noise_seed: int = integer("-", _nonnegative, "seed of the measurement-noise sequence")
