@@ -15,24 +15,16 @@ from __future__ import annotations
 
 import argparse
 import os
-import statistics
 import tempfile
 import time
 
 import casadi as ca
 import numpy as np
 
+from timing import median_time  # benchmarks/timing.py
+
 from lfjc.config import load_config
 from lfjc.derive import CONTROLLERS, build_controller
-
-
-def _median_time(fn, repeat):
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
 
 
 def gradient_function(ds):
@@ -74,9 +66,9 @@ def main():
         refs = ds.refs("square")
         x = np.concatenate([law.p, ds.theta])
         g_c, g_vm = gradient_function(ds), gradient_function(vm)
-        t_eval = _median_time(lambda: ds.evaluate("square"), args.repeat)
-        t_grad = _median_time(lambda: g_c(x, refs), args.repeat)
-        t_grad_vm = _median_time(lambda: g_vm(x, refs), max(1, args.repeat // 2))
+        t_eval = median_time(lambda: ds.evaluate("square"), args.repeat)
+        t_grad = median_time(lambda: g_c(x, refs), args.repeat)
+        t_grad_vm = median_time(lambda: g_vm(x, refs), max(1, args.repeat // 2))
         a, b = (np.array(g(x, refs)[1]).ravel() for g in (g_c, g_vm))
         diff = np.max(np.abs(a - b) / np.maximum(np.abs(b), 1e-300))
         print(f"  {name:<4} np = {law.n_p:>2}: build {t_build:6.2f} s, generate + compile {t_compile:6.2f} s"

@@ -12,12 +12,13 @@ from __future__ import annotations
 
 import argparse
 import os
-import statistics
 import tempfile
 import time
 
 import numpy as np
 from scipy.integrate import solve_ivp
+
+from timing import median_time  # benchmarks/timing.py
 
 from lfjc.config import load_config
 from lfjc.derive.lqr import build_lqr
@@ -25,15 +26,6 @@ from lfjc.model import linearize
 from lfjc.reference import reference_samples
 from lfjc.sim import ClosedLoop
 from lfjc.sim_reference import simulate_state_feedback_numpy
-
-
-def _median_time(fn, repeat):
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
 
 
 def solve_ivp_loop(cfg, K, refs):
@@ -66,11 +58,11 @@ def main():
         t0 = time.perf_counter()
         loop = ClosedLoop(cfg, law, "ideal", backend="compiled")
         t_build = time.perf_counter() - t0
-        t_compiled = _median_time(lambda: loop.run_refs(refs), args.repeat)
+        t_compiled = median_time(lambda: loop.run_refs(refs), args.repeat)
         res = loop.run_refs(refs)
     vm = ClosedLoop(cfg, law, "ideal", backend="vm")
-    t_vm = _median_time(lambda: vm.run_refs(refs), max(3, args.repeat // 4))
-    t_numpy = _median_time(lambda: simulate_state_feedback_numpy(cfg, law.p, refs), 3)
+    t_vm = median_time(lambda: vm.run_refs(refs), max(3, args.repeat // 4))
+    t_numpy = median_time(lambda: simulate_state_feedback_numpy(cfg, law.p, refs), 3)
     xs, _ = simulate_state_feedback_numpy(cfg, law.p, refs)
     t0 = time.perf_counter()
     xi = solve_ivp_loop(cfg, law.p, refs)

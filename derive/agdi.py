@@ -260,7 +260,6 @@ def build_two_loop(cfg, adaptive: bool) -> ControllerLaw:
     T_s = cfg.sampling.T_s
     lim = cfg.limits.voltage_limit
     d = derive_two_loop(cfg, adaptive)
-    k = d["k"]
     sym_in = [d["x"], d["rho"], d["rc"], d["delta"], d["p"]]
     outer_fn = ca.Function("outer", sym_in[:3] + [d["p"]],
                            [d["g"], d["g_d1"], d["g_d2"], d["N_o1"], d["NtN_o"], d["nu_o"],

@@ -35,10 +35,7 @@ in CasADi's virtual machine.
 
 from __future__ import annotations
 
-import hashlib
 import os
-import subprocess
-import tempfile
 from pathlib import Path
 
 import casadi as ca
@@ -48,7 +45,7 @@ from lfjc.derive import ControllerLaw
 from lfjc.model import PARAM_NAMES, param_vector
 from lfjc.model.sensor import NZ as VF_NZ
 from lfjc.reference import reference_samples
-from lfjc.sim import _compiler, cache_dir, sample_function
+from lfjc.sim import _compiler, compile_function, sample_function
 
 PERF_OUTPUTS = ("itae_xc", "itae_xjc", "peak_u", "rms_u", "iae_xc", "iae_xjc")
 PERF_UNITS = {"itae_xc": "m s^2", "itae_xjc": "m s^2", "peak_u": "V", "rms_u": "V",
@@ -177,7 +174,6 @@ def feedback_states(A: np.ndarray, n_plant: int = 4) -> list:
     back (e.g. an integral whose robust-term gain is zero at rest). Eigenvalues of a
     block-triangular matrix are those of its diagonal blocks, so dropping them is exact.
     """
-    n = A.shape[0]
     G = A != 0  # G[i, j]: state j enters the update of state i
 
     def closure(start, adj):
@@ -273,29 +269,7 @@ def spectral_radius(cfg, law: ControllerLaw, p=None, theta=None, p_ref=None, pat
 def compile_with_adjoint(fn: ca.Function) -> Path:
     """Code-generate ``fn`` and ``fn.reverse(1)`` (named ``adj1_<name>``, the symbol
     ``casadi.external`` looks up for reverse mode) into one shared library in the cache."""
-    name = fn.name()
-    with tempfile.TemporaryDirectory() as tmp:
-        cg = ca.CodeGenerator(f"{name}.c", {"with_header": False, "verbose": False})
-        cg.add(fn)
-        cg.add(fn.reverse(1))
-        cg.generate(tmp + os.sep)
-        src = Path(tmp, f"{name}.c").read_text()
-    key = hashlib.sha256((src + ca.__version__).encode()).hexdigest()[:20]
-    d = cache_dir()
-    d.mkdir(parents=True, exist_ok=True)
-    so = d / f"{name}_adj_{key}.so"
-    if not so.exists():
-        c_file = d / f"{name}_adj_{key}.{os.getpid()}.c"
-        tmp_so = d / f"{name}_adj_{key}.{os.getpid()}.tmp.so"
-        try:
-            c_file.write_text(src)
-            subprocess.run([_compiler(), "-O2", "-std=c99", "-fPIC", "-shared", str(c_file), "-o",
-                            str(tmp_so), "-lm"], check=True, capture_output=True)
-            tmp_so.replace(so)
-        finally:
-            c_file.unlink(missing_ok=True)
-            tmp_so.unlink(missing_ok=True)
-    return so
+    return compile_function(fn, also=(fn.reverse(1),), suffix="_adj")
 
 
 class DiffSim:

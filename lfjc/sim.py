@@ -86,22 +86,25 @@ def _compiler():
     return shutil.which(os.environ.get("CC", "gcc")) or shutil.which("cc")
 
 
-def compile_function(fn: ca.Function) -> Path:
-    """Code-generate ``fn`` and compile it with the host C compiler into the cache (by the
-    hash of its C source); return the shared library's path."""
+def compile_function(fn: ca.Function, also=(), suffix: str = "") -> Path:
+    """Code-generate ``fn`` (and the Functions in ``also``, e.g. ``fn.reverse(1)``, into the
+    same library) and compile it with the host C compiler into the cache, keyed by the hash
+    of the C source; return the shared library's path."""
     name = fn.name()
     with tempfile.TemporaryDirectory() as tmp:
         cg = ca.CodeGenerator(f"{name}.c", {"with_header": False, "verbose": False})
-        cg.add(fn)
+        for f in (fn, *also):
+            cg.add(f)
         cg.generate(tmp + os.sep)
         src = Path(tmp, f"{name}.c").read_text()
     key = hashlib.sha256((src + ca.__version__).encode()).hexdigest()[:20]
     d = cache_dir()
     d.mkdir(parents=True, exist_ok=True)
-    so = d / f"{name}_{key}.so"
+    stem = f"{name}{suffix}_{key}"
+    so = d / f"{stem}.so"
     if not so.exists():
-        c_file = d / f"{name}_{key}.{os.getpid()}.c"
-        tmp_so = d / f"{name}_{key}.{os.getpid()}.tmp.so"
+        c_file = d / f"{stem}.{os.getpid()}.c"
+        tmp_so = d / f"{stem}.{os.getpid()}.tmp.so"
         try:
             c_file.write_text(src)
             subprocess.run([_compiler(), "-O2", "-std=c99", "-fPIC", "-shared", str(c_file), "-o", str(tmp_so),
