@@ -27,7 +27,7 @@ import casadi as ca
 import numpy as np
 
 from lfjc.derive import ControllerLaw
-from lfjc.model import PARAM_NAMES, param_vector, plant_rhs, plant_step_parametric
+from lfjc.model import PARAM_NAMES, param_vector, plant_rhs, plant_step_affine
 from lfjc.model.sensor import NZ as VF_NZ
 from lfjc.model.sensor import quantize_positions, quantize_voltage, vfilter_functions
 from lfjc.reference import reference_samples
@@ -163,23 +163,10 @@ def _friction_step(plant: ContinuousPlant, x, u, coef, T_s: float, substeps: int
 
 
 def linear_step_matrices(T_s: float, substeps: int) -> ca.Function:
-    """``twin_linear_step: theta[13] -> (Ad[4x4], Bd[4])`` with ``x_next = Ad x + Bd u``.
-
-    The plant without friction is linear in ``(x, u)``, and so is its RK4 map over one sample:
-    ``Ad`` and ``Bd`` are the Jacobians of :func:`lfjc.model.plant_step_parametric` (the one
-    definition of the sampled plant), which do not depend on ``(x, u)`` (checked). Evaluated
-    once per run, they replace ~450 operations per sample by a 4x4 product.
-    """
-    step = plant_step_parametric(T_s, substeps)
-    x = ca.SX.sym("x", 4)
-    u = ca.SX.sym("u")
-    th = ca.SX.sym("theta", len(PARAM_NAMES))
-    xn = step(x, u, th)
-    Ad, Bd = ca.jacobian(xn, x), ca.jacobian(xn, u)
-    xu = ca.vertcat(x, u)
-    if ca.depends_on(Ad, xu) or ca.depends_on(Bd, xu):
-        raise AssertionError("the sampled plant is not linear in (x, u)")
-    return ca.Function("twin_linear_step", [th], [ca.densify(Ad), ca.densify(Bd)], ["theta"], ["Ad", "Bd"])
+    """``theta[13] -> (Ad[4x4], Bd[4])`` with ``x_next = Ad x + Bd u``: the friction-free
+    plant's RK4 map over one sample, :func:`lfjc.model.plant_step_affine`. Evaluated once per
+    run, it replaces ~450 operations per sample by a 4x4 product."""
+    return plant_step_affine(T_s, substeps)
 
 
 def twin_sample_function(cfg, law: ControllerLaw) -> ca.Function:

@@ -126,8 +126,9 @@ def plant_step_affine(T_s: float, substeps: int) -> ca.Function:
     u = ca.SX.sym("u")
     theta = ca.SX.sym("theta", len(PARAM_NAMES))
     xn = step(x, u, theta)
-    Phi = ca.substitute(ca.jacobian(xn, x), ca.vertcat(x, u), ca.DM.zeros(5))
-    Gamma = ca.substitute(ca.jacobian(xn, u), ca.vertcat(x, u), ca.DM.zeros(5))
+    Phi, Gamma = ca.jacobian(xn, x), ca.jacobian(xn, u)
+    if ca.depends_on(ca.vertcat(ca.vec(Phi), Gamma), ca.vertcat(x, u)):
+        raise AssertionError("the sampled plant is not linear in (x, u)")
     return ca.Function("plant_step_affine", [theta], [ca.densify(Phi), ca.densify(Gamma)],
                        ["theta"], ["Phi", "Gamma"])
 
