@@ -1,0 +1,22 @@
+"""Spectral radius of the linearized twin loop (the start check of `lfjc tune --path twin`) for
+GDI and AGDI with their loop bandwidths scaled by each factor given.
+
+    .venv/bin/python benchmarks/twin_stability.py CONFIG FACTOR [FACTOR ...]
+"""
+import sys
+from lfjc.config import load_config
+from lfjc.derive import build_controller
+from lfjc.twin import apply_twin_overlay, default_twin_overlay
+from lfjc.diffsim import spectral_radius
+cfg = load_config(sys.argv[1])
+for ctrl in ("gdi", "agdi"):
+    for s in [float(a) for a in sys.argv[2:]]:
+        t = cfg.two_loop
+        c = cfg.replace("two_loop", c1=t.c1 * s, c2=t.c2 * s * s, c3=t.c3 * s, c4=t.c4 * s * s)
+        sim = apply_twin_overlay(c, default_twin_overlay())
+        law = build_controller(ctrl, c)
+        try:
+            r = spectral_radius(sim, law, path="twin")
+        except Exception as e:
+            r = repr(e)
+        print(ctrl, s, r, flush=True)
