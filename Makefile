@@ -7,7 +7,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
 OUT    ?= out/demo
 
-.PHONY: demo test test-python test-firmware bench clean venv
+.PHONY: demo test bench clean venv
 
 venv: $(STAMP)
 

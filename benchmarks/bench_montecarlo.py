@@ -4,7 +4,7 @@
                                                     [--twin configs/twin_rig.toml] [--cold]
 
 Prints the compile time (``--cold``: into an empty cache directory, as on a first run), the
-simulation time of each controller's N runs, and the total. The goal (issue 7) is 1,000 runs
+simulation time of each controller's N runs, and the total. The goal is 1,000 runs
 of 10 s in at most 60 s; the report says which count it measured. The machine is shared, so
 the CPU time (all threads) is printed too: it does not grow with other processes' load.
 """

@@ -34,6 +34,27 @@ def _positive_float(name):
     return conv
 
 
+MAX_DURATION_S = 3600.0  # one hour: 3.6 million samples at 1 kHz, a log of about 1 GB
+
+
+def _duration(text):
+    v = _positive_float("--duration")(text)
+    if v > MAX_DURATION_S:
+        raise argparse.ArgumentTypeError(f"--duration must be at most {MAX_DURATION_S:g} s, got {text!r}")
+    return v
+
+
+def _check_duration(args) -> None:
+    """At least two samples of the control period (needs the config's sample rate)."""
+    d = getattr(args, "duration", None)
+    if d is None:
+        return
+    from lfjc.config import load_config
+    T_s = load_config(getattr(args, "config", None)).sampling.T_s
+    if round(d / T_s) < 2:
+        raise UsageError(f"--duration {d:g} s is shorter than two samples of {T_s:g} s")
+
+
 def _nonneg_float(name):
     def conv(text):
         try:
@@ -305,9 +326,9 @@ def cmd_twin_compare(args) -> int:
     write_twin_compare(runs, cfg, out)
     print(tables_markdown(runs, cfg), end="")
     if args.ablation:
-        from lfjc.twin_compare import ablation_markdown, run_ablation
+        from lfjc.twin_compare import _atomic, ablation_markdown, run_ablation
         text = ablation_markdown(run_ablation(cfg, args.duration), cfg)
-        (out / "twin_ablation.md").write_text(text)
+        _atomic(out / "twin_ablation.md", text)
         print(text, end="")
     print(f"wrote {out}/twin_tables.md, twin_metrics.json, twin_square.png, twin_sine.png and the twin CSV logs")
     return 0
@@ -320,7 +341,7 @@ def _spread(text):
     return v
 
 
-def _count(name):
+def _count(name, most=None):
     def conv(text):
         try:
             v = int(text)
@@ -328,6 +349,8 @@ def _count(name):
             raise argparse.ArgumentTypeError(f"{name} must be an integer, got {text!r}") from None
         if v < 1:
             raise argparse.ArgumentTypeError(f"{name} must be >= 1, got {text!r}")
+        if most is not None and v > most:
+            raise argparse.ArgumentTypeError(f"{name} must be at most {most}, got {text!r}")
         return v
     return conv
 
@@ -469,7 +492,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--reference", choices=KINDS + EXCITATION_KINDS, required=True)
     s.add_argument("--frequency", type=_positive_float("--frequency"), help="Hz (default: config)")
     s.add_argument("--amplitude", type=_nonneg_float("--amplitude"), help="m (default: config)")
-    s.add_argument("--duration", type=_positive_float("--duration"), help="s (default: config)")
+    s.add_argument("--duration", type=_duration, help="s (default: config)")
     s.add_argument("--config", help="TOML config (default configs/lfjc_default.toml)")
     s.add_argument("--sensor", choices=SENSORS, default="ideal")
     s.add_argument("--out", required=True, help="CSV log to write")
@@ -494,7 +517,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--reference", choices=("square", "sine"), required=True)
     r.add_argument("--frequency", type=_positive_float("--frequency"), help="Hz (default: config)")
     r.add_argument("--amplitude", type=_nonneg_float("--amplitude"), help="m (default: config)")
-    r.add_argument("--duration", type=_positive_float("--duration"), required=True, help="s")
+    r.add_argument("--duration", type=_duration, required=True, help="s")
     r.add_argument("--log", required=True, help="CSV log to write (sidecar LOG.json beside it)")
     r.add_argument("--fast", action="store_true", help="unpaced (simulation only)")
     r.add_argument("--sensor", choices=SENSORS, default="rig", help="virtual cart only: ideal state or as on the rig")
@@ -519,7 +542,7 @@ def build_parser() -> argparse.ArgumentParser:
     sn = sub.add_parser("sensitivity", help="ranked normalized ITAE sensitivities to gains and plant parameters")
     sn.add_argument("--controller", choices=CONTROLLERS, required=True)
     sn.add_argument("--reference", choices=("square", "sine"), required=True)
-    sn.add_argument("--duration", type=_positive_float("--duration"), help="s (default: config)")
+    sn.add_argument("--duration", type=_duration, help="s (default: config)")
     sn.add_argument("--config", help="TOML config (default configs/lfjc_default.toml)")
     sn.add_argument("--json", action="store_true", help="print the table as one JSON object")
     sn.add_argument("--path", choices=("ideal", "twin"), default="ideal",
@@ -540,7 +563,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="explicit bounds for one gain (repeatable); required to tune a gain whose default is 0")
     tu.add_argument("--rms-limit", type=_positive_float("--rms-limit"), help="V: constrain the RMS voltage")
     tu.add_argument("--max-iter", type=int, default=200, help="IPOPT iteration budget (default 200)")
-    tu.add_argument("--duration", type=_positive_float("--duration"), help="s (default: config)")
+    tu.add_argument("--duration", type=_duration, help="s (default: config)")
     tu.add_argument("--config", help="TOML config to start from (default configs/lfjc_default.toml)")
     tu.add_argument("--out", required=True, help="tuned TOML config to write")
     tu.add_argument("--json", action="store_true", help="print the result as one JSON object")
@@ -559,7 +582,7 @@ def build_parser() -> argparse.ArgumentParser:
     tc2.add_argument("--agdi", required=True, help="tuned config of AGDI")
     tc2.add_argument("--config", help="baseline (untuned) config (default configs/lfjc_default.toml)")
     tc2.add_argument("--twin", help="[twin] overlay TOML (default configs/twin_rig.toml), or 'none'")
-    tc2.add_argument("--duration", type=_positive_float("--duration"), help="s (default: config)")
+    tc2.add_argument("--duration", type=_duration, help="s (default: config)")
     tc2.add_argument("--out", required=True, help="output directory (created if missing)")
     tc2.set_defaults(func=cmd_tuned_compare)
 
@@ -578,12 +601,12 @@ def build_parser() -> argparse.ArgumentParser:
     mc.add_argument("--config", help="TOML config (default configs/lfjc_default.toml)")
     mc.add_argument("--twin", default="none",
                     help="[twin] overlay TOML, or 'none' (default: the config's [twin] as is)")
-    mc.add_argument("--runs", type=_count("--runs"), default=1000, help="sampled plants (default 1000)")
+    mc.add_argument("--runs", type=_count("--runs", 100_000), default=1000, help="sampled plants (default 1000)")
     mc.add_argument("--spread", type=_spread, default=0.2,
                     help="K_s, m_jc, B_eq, B_eqjc each x U[1-s, 1+s] (default 0.2)")
     mc.add_argument("--seed", type=int, default=0, help="seed of the sampled plants (default 0)")
     mc.add_argument("--reference", choices=KINDS, default="sine")
-    mc.add_argument("--duration", type=_positive_float("--duration"), help="s (default: config)")
+    mc.add_argument("--duration", type=_duration, help="s (default: config)")
     mc.add_argument("--controllers", type=_controller_list, default=CONTROLLERS,
                     help=f"comma-separated subset of {','.join(CONTROLLERS)} (default all)")
     mc.add_argument("--jobs", type=_count("--jobs"), help="threads (default: the number of cores)")
@@ -594,7 +617,7 @@ def build_parser() -> argparse.ArgumentParser:
     tc.add_argument("--out", required=True, help="directory for the tables, figures and logs")
     tc.add_argument("--config", help="TOML config (default configs/lfjc_default.toml)")
     tc.add_argument("--twin", help="[twin] overlay TOML (default configs/twin_rig.toml), or 'none'")
-    tc.add_argument("--duration", type=_positive_float("--duration"), help="s (default: config)")
+    tc.add_argument("--duration", type=_duration, help="s (default: config)")
     tc.add_argument("--ablation", action="store_true",
                     help="also run each twin effect alone (twin_ablation.md)")
     tc.set_defaults(func=cmd_twin_compare)
@@ -602,7 +625,7 @@ def build_parser() -> argparse.ArgumentParser:
     c = sub.add_parser("compare", help="LQR, GDI and AGDI on the paper's scenarios (Tables 1-2, "
                                        "Figs. 4-6) and the equal-effort sweep")
     c.add_argument("--config", help="TOML config (default configs/lfjc_default.toml)")
-    c.add_argument("--duration", type=_positive_float("--duration"), help="s (default: config)")
+    c.add_argument("--duration", type=_duration, help="s (default: config)")
     c.add_argument("--sensor", choices=SENSORS, default="ideal")
     c.add_argument("--out", required=True, help="output directory (created if missing)")
     c.set_defaults(func=cmd_compare)
@@ -613,7 +636,7 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--reference", choices=("square", "sine"), required=True)
     pl.add_argument("--frequency", type=_positive_float("--frequency"), help="Hz (default: config)")
     pl.add_argument("--amplitude", type=_nonneg_float("--amplitude"), help="m (default: config)")
-    pl.add_argument("--duration", type=_positive_float("--duration"), required=True, help="s")
+    pl.add_argument("--duration", type=_duration, required=True, help="s")
     pl.add_argument("--precision", choices=("double", "single"), default="double",
                     help="generated_c/ (double) or generated_c/single/ (float) on the MCU")
     pl.add_argument("--log", required=True, help="CSV log to write (columns of simulate, then "
@@ -633,6 +656,7 @@ def main(argv=None) -> int:
 
     try:
         args = build_parser().parse_args(argv)
+        _check_duration(args)
         return args.func(args)
     except (UsageError, ConfigError, LogError, HarnessError) as exc:
         print(f"lfjc: error: {exc}", file=sys.stderr)

@@ -39,10 +39,14 @@ def run_demo(out: Path, config=None, say=print) -> int:
 
     cfg = load_config(config)
     out.mkdir(parents=True, exist_ok=True)
-    say(f"[1/5] regenerating {DEFAULT_OUT}")
-    write_tree(generate(cfg, CONTROLLERS), DEFAULT_OUT)
+    # The checked-in generated_c/ belongs to the default config; another config's code goes
+    # beside the report so that the tree under version control is never overwritten by it.
+    gen_dir = DEFAULT_OUT if config is None else out / "generated_c"
+    build_dir = harness.BUILD_DIR if config is None else out / "build"
+    say(f"[1/5] regenerating {gen_dir}")
+    write_tree(generate(cfg, CONTROLLERS), gen_dir)
     say("[2/5] building the firmware harness")
-    binary = harness.build()
+    binary = harness.build(build_dir=build_dir, generated_dir=gen_dir)
     duration = cfg.reference.duration
     rows = []
     say(f"[3/5] running the generated loops on the virtual cart ({duration:g} s each, unpaced)")
@@ -53,7 +57,7 @@ def run_demo(out: Path, config=None, say=print) -> int:
             log = out / f"fw_{ctrl}_{ref}.csv"
             cmd = [str(binary), "--daq", "sim", "--controller", ctrl, "--reference", ref, "--duration",
                    repr(duration), "--log", str(log), "--fast", "--sensor", "rig",
-                   "--manifest-sha256", harness.manifest_sha256()]
+                   "--manifest-sha256", harness.manifest_sha256(gen_dir)]
             p = subprocess.run(cmd, capture_output=True, text=True)
             if p.returncode != 0:
                 say(f"      {ctrl}/{ref}: harness exited {p.returncode}: {p.stderr.strip()}")

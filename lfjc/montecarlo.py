@@ -1,4 +1,4 @@
-"""Monte Carlo robustness study on the twin (issue: rig-like twin, Tables 3-4).
+"""Monte Carlo robustness study on the twin (N sampled plants, all three controllers).
 
 Uncertainty (stated, and the only one sampled): each of K_s, m_jc, B_eq and B_eqjc of the
 simulated plant is multiplied by an independent factor drawn uniformly from

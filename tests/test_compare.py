@@ -29,7 +29,7 @@ def test_compare_writes_results_report_and_four_figures(short_study):
     assert not list(out.glob("*.tmp*")), "temporary files left behind"
 
 
-def test_results_json_has_the_issue_layout(short_study):
+def test_results_json_has_the_documented_layout(short_study):
     out, res = short_study
     data = json.loads((out / "results.json").read_text())
     assert data == json.loads(json.dumps(res))

@@ -50,11 +50,11 @@ def test_fast_ideal_run_matches_python_simulation(cfg, fw_build, tmp_path, ctrl)
     log = _run_fw(binary, tmp_path, ctrl, "sine", "ideal", 10.0)
     cols = read_log(log)
     res = ClosedLoop(cfg, build_controller(ctrl, cfg), "ideal").run("sine", 10.0)
-    n = min(res.t.size, cols["t"].size)
-    assert n >= 9999, n
+    n = res.t.size
+    assert cols["t"].size == n == 10000, (cols["t"].size, n)
     dx = max(np.max(np.abs(cols[k][:n] - res.x[:n, i])) for i, k in enumerate(("x_c", "x_jc", "v_c", "v_jc")))
     assert dx <= 1e-9, f"{ctrl}: harness and Python trajectories differ by {dx:.3e}"
-    assert np.max(np.abs(cols["u"][:n] - res.u[:n])) <= 1e-6
+    assert np.max(np.abs(cols["u"][:n] - res.u[:n])) <= 1e-9
     side = json.loads((tmp_path / f"{log.name}.json").read_text()) if (tmp_path / f"{log.name}.json").exists() \
         else json.loads(log.with_suffix(".json").read_text())
     assert side["last_voltage"] == 0.0 and side["exit_reason"]
@@ -70,7 +70,8 @@ def test_rig_sensing_itae_within_one_percent_of_python(cfg, fw_build, tmp_path, 
     # simulated controller measured, not the simulator's true state.
     py = compute_metrics(res.t, res.ref[:, 0], res.y[:, 0], res.y[:, 1], res.u)
     for k in ("itae_xc", "itae_xjc"):
-        assert fw[k] == pytest.approx(py[k], rel=0.01), f"{ctrl}/{ref} {k}: harness {fw[k]:.5g}, Python {py[k]:.5g}"
+        # The requirement is 1 %; the same generated arithmetic gives far closer agreement.
+        assert fw[k] == pytest.approx(py[k], rel=1e-6), f"{ctrl}/{ref} {k}: harness {fw[k]:.9g}, Python {py[k]:.9g}"
 
 
 def test_lfjc_run_refuses_a_config_generated_c_was_not_made_from(tmp_path, default_text):

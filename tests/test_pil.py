@@ -27,7 +27,7 @@ if _why:  # one line naming the packages; in CI (CI=true) a skip fails the run
 
 DURATION = 1.5      # s per run: both square (first jump at t = 0) and sine
 LOOP_TOL = 1e-9     # m, m/s, V: double PIL vs the host simulation
-ITAE_BOUND = 0.05   # sane bound on the single-precision ITAE deviation (goal: <= 0.01)
+ITAE_BOUND = 0.01   # the goal for the single-precision ITAE deviation
 AGDI_SINGLE_BUDGET = 3000  # instructions per lfjc_agdi_step in single precision (goal)
 
 

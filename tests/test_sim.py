@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from lfjc.derive.lqr import build_lqr, zoh
-from lfjc.metrics import compute_metrics, itae, step_figures
+from lfjc.metrics import itae, step_figures
 from lfjc.model import linearize
 from lfjc.reference import reference_samples
 from lfjc.sim import ClosedLoop
@@ -104,12 +104,22 @@ def test_itae_matches_closed_form():
 
 def test_step_figures_on_a_known_response():
     t = np.arange(0, 5, 1e-3)
+    tau = 0.1
     r = np.where(t < 2.5, 1.0, 0.0)
-    y = np.where(t < 2.5, 1 - np.exp(-t / 0.1) * np.cos(10 * t) * 0, 0.0)  # first-order rise
-    y[0] = 0.0
+    # First-order responses to the jump at t = 0 (the first sample) and to the jump at 2.5 s.
+    y = np.where(t < 2.5, 1 - np.exp(-t / tau), np.exp(-(t - 2.5) / tau))
     over, settle = step_figures(t, r, y)
     assert over == pytest.approx(0.0, abs=1e-9)
-    # only the jump at t = 0 is inside the record (the first sample already has r = 1)
-    m = compute_metrics(t, r, y, y, np.zeros_like(t), square=True)
-    assert m["peak_u"] == 0.0
-    del settle
+    # 2 % settling of a first-order lag: tau ln(50), to one sample
+    assert settle == pytest.approx(tau * np.log(50), abs=1.5e-3), settle
+    # an underdamped response overshoots by exp(-zeta pi / sqrt(1 - zeta^2))
+    zeta, wn = 0.5, 20.0
+    wd = wn * np.sqrt(1 - zeta**2)
+    y2 = np.where(t < 2.5, 1 - np.exp(-zeta * wn * t) * (np.cos(wd * t) + zeta * wn / wd * np.sin(wd * t)), 0.0)
+    over2, _ = step_figures(t[t < 2.5], r[t < 2.5] * 0 + 1.0, y2[t < 2.5])
+    assert np.isnan(over2)  # no jump inside the record: nothing to measure
+    r3 = np.where(t < 0.5, 0.0, 1.0)
+    y3 = np.where(t < 0.5, 0.0, 1 - np.exp(-zeta * wn * (t - 0.5)) * (np.cos(wd * (t - 0.5))
+                                                                 + zeta * wn / wd * np.sin(wd * (t - 0.5))))
+    over3, _ = step_figures(t, r3, y3)
+    assert over3 == pytest.approx(100 * np.exp(-zeta * np.pi / np.sqrt(1 - zeta**2)), rel=1e-3), over3

@@ -44,7 +44,7 @@ def test_tune_two_loop_maps_every_tuned_gain_to_its_config_key(cfg):
     tuned_cfg = parse_config(r.config_text, "<tuned>")
     law = build_controller("gdi", tuned_cfg)
     np.testing.assert_allclose(law.p, r.p, rtol=1e-12)
-    assert r.cost <= r.cost0
+    assert r.cost < r.cost0, (r.cost, r.cost0)  # three iterations must improve on the start
     assert all(k.split(".")[0] in ("two_loop", "agdi") for k in r.keys)
     held = [n for n, v in zip(law.param_names, build_controller("gdi", cfg).p) if v == 0]
     assert sorted(r.held) == sorted(held)
@@ -90,7 +90,7 @@ def test_robust_plants_are_seeded_and_inside_the_box(cfg):
 
 def test_robust_tune_runs_and_reports_the_mean(cfg):
     r = tune(cfg, "lqr", "sine", robust=2, duration=0.3, max_iter=5)
-    assert r.settings["robust"] == 2 and np.isfinite(r.cost) and r.cost <= r.cost0
+    assert r.settings["robust"] == 2 and np.isfinite(r.cost) and r.cost < r.cost0, (r.cost, r.cost0)
 
 
 def test_sensitivity_json_is_ranked_and_covers_gains_and_plant(capsys):

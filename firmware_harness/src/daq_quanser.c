@@ -39,11 +39,13 @@ static int qh_write(t_card card, double volts)
 }
 
 /* Outputs to 0 V, watchdog stopped, card closed: the one shutdown path, used by both
- * close() and a failed open(), so no path leaves the motor energised. */
+ * close() and a failed open(), so no path leaves the motor energised. When the 0 V
+ * write fails the watchdog is left running: its expiration state (0 V) is then the
+ * only thing that still drives the output to 0 V. */
 static void qh_shutdown(t_card card)
 {
-    (void)qh_write(card, 0.0);
-    (void)hil_watchdog_stop(card);
+    if (qh_write(card, 0.0) >= 0)
+        (void)hil_watchdog_stop(card);
     (void)hil_close(card);
 }
 

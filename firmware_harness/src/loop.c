@@ -154,9 +154,13 @@ void loop_run(const loop_config *c, loop_result *res)
     res->steps = c->log->n;
 
     /* End always drives 0 V, whatever happened above. A failed write is retried
-     * once; close() tries again. */
+     * once; close() tries again. If neither succeeds the run cannot count as
+     * completed: report it as a write error (last_voltage keeps the value that
+     * may still be on the output). */
     if (ops->write_volts(c->daq, 0.0) == 0 || ops->write_volts(c->daq, 0.0) == 0)
         res->last_voltage = 0.0;
+    else if (cause == FW_RUNNING)
+        cause = FW_DAQ_WRITE_ERROR;
 
     res->wall_time_s = (double)(rt_now_ns() - t0) * 1e-9;
     res->overruns = per.overruns;
