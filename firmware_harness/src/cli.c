@@ -16,7 +16,7 @@ static const struct {
 } fault_kinds[] = {
     {"sensor-nan", DAQ_FAULT_SENSOR_NAN},     {"sensor-stuck", DAQ_FAULT_SENSOR_STUCK},
     {"sensor-jump", DAQ_FAULT_SENSOR_JUMP},   {"read-error", DAQ_FAULT_READ_ERROR},
-    {"write-error", DAQ_FAULT_WRITE_ERROR},
+    {"write-error", DAQ_FAULT_WRITE_ERROR},   {"write-error-sticky", DAQ_FAULT_WRITE_ERROR_STICKY},
 };
 
 void cli_usage(void)
@@ -26,7 +26,8 @@ void cli_usage(void)
            "               [--frequency HZ] [--amplitude M] --duration S --log FILE.csv\n"
            "               [--fast] [--sensor {rig,ideal}] [--fault KIND@STEP]\n"
            "               [--manifest-sha256 HEX]\n"
-           "fault kinds: sensor-nan, sensor-stuck, sensor-jump, read-error, write-error\n"
+           "fault kinds: sensor-nan, sensor-stuck, sensor-jump, read-error, write-error,\n"
+           "             write-error-sticky\n"
            "defaults: --frequency %g --amplitude %g (from the generated config), --sensor rig\n",
            (double)LFJC_REF_FREQUENCY, (double)LFJC_REF_AMPLITUDE);
 }
@@ -56,7 +57,7 @@ static int parse_fault(const char *s, daq_fault *f, char *err, size_t errlen)
     if (i == sizeof fault_kinds / sizeof fault_kinds[0]) {
         snprintf(err, errlen,
                  "--fault: unknown kind '%.*s' (sensor-nan, sensor-stuck, sensor-jump, "
-                 "read-error, write-error)", (int)n, s);
+                 "read-error, write-error, write-error-sticky)", (int)n, s);
         return -1;
     }
     errno = 0;

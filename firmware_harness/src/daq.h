@@ -16,7 +16,8 @@ typedef enum {
     DAQ_FAULT_SENSOR_STUCK,
     DAQ_FAULT_SENSOR_JUMP,
     DAQ_FAULT_READ_ERROR,
-    DAQ_FAULT_WRITE_ERROR
+    DAQ_FAULT_WRITE_ERROR,
+    DAQ_FAULT_WRITE_ERROR_STICKY /* every write from the step on fails, the final 0 V too */
 } daq_fault_kind;
 
 typedef struct {

@@ -149,6 +149,8 @@ static int sim_write_volts(daq_handle *h, double volts)
     long n = h->writes++;
     if (h->fault.kind == DAQ_FAULT_WRITE_ERROR && n == h->fault.step)
         return SIM_ERR_WRITE;
+    if (h->fault.kind == DAQ_FAULT_WRITE_ERROR_STICKY && n >= h->fault.step)
+        return SIM_ERR_WRITE;
     if (!isfinite(volts))
         return SIM_ERR_WRITE;
     /* Ideal sensing: saturation only (a no-op for clamped commands), so the plant sees

@@ -171,13 +171,18 @@ int main(int argc, char **argv)
     if (res.cause == FW_COMPLETED || res.cause == FW_SIGINT || res.cause == FW_SIGTERM)
         fprintf(stderr, "lfjc_fw: %s after %ld steps; overruns %ld, worst latency %lld ns\n",
                 fw_cause_message(res.cause), res.steps, res.overruns, res.worst_latency_ns);
-    else if (res.stop_step >= 0)
+    else if (res.stop_step >= 0 && res.last_voltage == 0.0)
         fprintf(stderr, "lfjc_fw: stopped at step %ld (t = %.6f s): %s%s%s; 0 V written\n",
                 res.stop_step, (double)res.stop_step * LFJC_T_S, fw_cause_message(res.cause),
                 detail[0] ? ": " : "", detail);
+    else if (res.stop_step >= 0)
+        fprintf(stderr, "lfjc_fw: stopped at step %ld (t = %.6f s): %s%s%s; the 0 V write failed, the "
+                "output may still be at %.4g V\n",
+                res.stop_step, (double)res.stop_step * LFJC_T_S, fw_cause_message(res.cause),
+                detail[0] ? ": " : "", detail, res.last_voltage);
     else
-        fprintf(stderr, "lfjc_fw: %s%s%s\n", fw_cause_message(res.cause), detail[0] ? ": " : "",
-                detail);
+        fprintf(stderr, "lfjc_fw: %s%s%s%s\n", fw_cause_message(res.cause), detail[0] ? ": " : "",
+                detail, res.last_voltage == 0.0 ? "" : "; the 0 V write failed");
 
     if (runlog_finish(&log, err, sizeof err) != 0) {
         fprintf(stderr, "lfjc_fw: %s\n", err);

@@ -16,6 +16,7 @@ typedef struct {
     const char *reason;
     long rows_min, rows_max; /* expected log rows */
     const char *message;     /* must appear on stderr */
+    int zero_reached;        /* 1: the stop's 0 V write succeeds (all but a dead output) */
 } fault_case;
 
 static int check(const fault_case *c, const char *sensor, const char *ctrl)
@@ -69,7 +70,11 @@ static int check(const fault_case *c, const char *sensor, const char *ctrl)
     EXPECT(tu_json_string(json, "exit_reason", s, sizeof s) == 0 && strcmp(s, c->reason) == 0,
            "%s: exit_reason '%s', expected '%s'", name, s, c->reason);
     EXPECT(tu_json_number(json, "exit_code", &v) == 0 && v == c->exit_code, "%s: JSON exit_code %g", name, v);
-    EXPECT(tu_json_number(json, "last_voltage", &v) == 0 && v == 0.0, "%s: last_voltage %g, expected 0", name, v);
+    if (c->zero_reached)
+        EXPECT(tu_json_number(json, "last_voltage", &v) == 0 && v == 0.0, "%s: last_voltage %g, expected 0", name, v);
+    else /* the output is dead: the sidecar must not claim 0 V */
+        EXPECT(tu_json_number(json, "last_voltage", &v) == 0 && v != 0.0, "%s: last_voltage %g, expected the "
+               "last voltage that reached the output", name, v);
     EXPECT(tu_json_number(json, "steps", &v) == 0 && v == (double)rows, "%s: steps %g but %ld log rows", name, v, rows);
     if (c->fault != NULL && strcmp(c->reason, "sensor_stuck") != 0)
         EXPECT(tu_json_number(json, "stop_step", &v) == 0 && v == 100, "%s: stop_step %g, expected 100", name, v);
@@ -97,12 +102,13 @@ int main(int argc, char **argv)
      * (100 rows); a stop raised on a finite measurement logs it (101 rows); stuck needs
      * the stall window first. */
     static const fault_case cases[] = {
-        {"sensor-nan@100", NULL, 11, "sensor_nonfinite", 100, 100, "non-finite sensor value"},
-        {"sensor-jump@100", NULL, 12, "sensor_jump", 101, 101, "implausible sensor jump"},
-        {"sensor-stuck@100", NULL, 13, "sensor_stuck", 150, 6000, "cart encoder stuck"},
-        {"read-error@100", NULL, 16, "daq_read_error", 100, 100, "DAQ read error"},
-        {"write-error@100", NULL, 17, "daq_write_error", 101, 101, "DAQ write error"},
-        {NULL, "0.5", 10, "position_limit", 2, 6000, "position limit exceeded"},
+        {"sensor-nan@100", NULL, 11, "sensor_nonfinite", 100, 100, "non-finite sensor value", 1},
+        {"sensor-jump@100", NULL, 12, "sensor_jump", 101, 101, "implausible sensor jump", 1},
+        {"sensor-stuck@100", NULL, 13, "sensor_stuck", 150, 6000, "cart encoder stuck", 1},
+        {"read-error@100", NULL, 16, "daq_read_error", 100, 100, "DAQ read error", 1},
+        {"write-error@100", NULL, 17, "daq_write_error", 101, 101, "DAQ write error", 1},
+        {"write-error-sticky@100", NULL, 17, "daq_write_error", 101, 101, "the 0 V write failed", 0},
+        {NULL, "0.5", 10, "position_limit", 2, 6000, "position limit exceeded", 1},
     };
     static const char *ctrls[] = {"agdi", "gdi", "lqr"};
     static const char *sensors[] = {"rig", "ideal"};
