@@ -31,19 +31,9 @@ static int check(const fault_case *c, const char *sensor, const char *ctrl)
     snprintf(err_path, sizeof err_path, "%s.stderr", log_path);
     snprintf(json_path, sizeof json_path, "%s.json", log_path);
     tu_remove_run(log_path);
-    a[n++] = (char *)fw;
-    a[n++] = "--daq";
-    a[n++] = "sim";
-    a[n++] = "--controller";
-    a[n++] = (char *)ctrl;
-    a[n++] = "--reference";
-    a[n++] = "square";
+    n = tu_fw_argv(a, fw, "sim", ctrl, "square", "6", log_path);
     a[n++] = "--sensor";
     a[n++] = (char *)sensor;
-    a[n++] = "--duration";
-    a[n++] = "6";
-    a[n++] = "--log";
-    a[n++] = log_path;
     a[n++] = "--fast";
     if (c->fault != NULL) {
         a[n++] = "--fault";

@@ -93,17 +93,7 @@ static int run(const char *name, char *const extra_args[], char *const env_fail,
     snprintf(env_trace, sizeof env_trace, "LFJC_HIL_TEST_DOUBLE_TRACE=%s", trace_path);
     tu_remove_run(log_path);
     remove(trace_path);
-    a[n++] = (char *)fw;
-    a[n++] = "--daq";
-    a[n++] = "quanser";
-    a[n++] = "--controller";
-    a[n++] = "agdi";
-    a[n++] = "--reference";
-    a[n++] = "square";
-    a[n++] = "--duration";
-    a[n++] = "0.3";
-    a[n++] = "--log";
-    a[n++] = log_path;
+    n = tu_fw_argv(a, fw, "quanser", "agdi", "square", "0.3", log_path);
     for (i = 0; extra_args != NULL && extra_args[i] != NULL; i++)
         a[n++] = extra_args[i];
     a[n] = NULL;

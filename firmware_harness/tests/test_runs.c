@@ -26,19 +26,9 @@ static int run(const char *name, const char *ctrl, const char *ref, const char *
     tu_path(log_path, len, tmp, name);
     snprintf(err_path, sizeof err_path, "%s.stderr", log_path);
     tu_remove_run(log_path);
-    a[n++] = (char *)fw;
-    a[n++] = "--daq";
-    a[n++] = "sim";
-    a[n++] = "--controller";
-    a[n++] = (char *)ctrl;
-    a[n++] = "--reference";
-    a[n++] = (char *)ref;
+    n = tu_fw_argv(a, fw, "sim", ctrl, ref, duration, log_path);
     a[n++] = "--sensor";
     a[n++] = (char *)sensor;
-    a[n++] = "--duration";
-    a[n++] = (char *)duration;
-    a[n++] = "--log";
-    a[n++] = log_path;
     a[n++] = "--fast";
     for (i = 0; extra != NULL && extra[i] != NULL; i++)
         a[n++] = extra[i];

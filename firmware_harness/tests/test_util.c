@@ -250,3 +250,21 @@ long tu_read_csv(const char *path, char **header, double **data, int *ncols)
     *ncols = cols;
     return rows;
 }
+
+int tu_fw_argv(char **a, const char *fw, const char *daq, const char *ctrl, const char *ref,
+               const char *duration, const char *log_path)
+{
+    int n = 0;
+    a[n++] = (char *)fw;
+    a[n++] = "--daq";
+    a[n++] = (char *)daq;
+    a[n++] = "--controller";
+    a[n++] = (char *)ctrl;
+    a[n++] = "--reference";
+    a[n++] = (char *)ref;
+    a[n++] = "--duration";
+    a[n++] = (char *)duration;
+    a[n++] = "--log";
+    a[n++] = (char *)log_path;
+    return n;
+}

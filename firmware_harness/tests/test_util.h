@@ -40,6 +40,11 @@ const char *tu_path(char *buf, size_t len, const char *dir, const char *name);
 void tu_remove_run(const char *csv_path);
 /* Number of non-blank lines of stderr output written to path. */
 long tu_stderr_lines(const char *path);
+/* Fills a[] with the arguments every harness run needs: fw --daq D --controller C
+ * --reference R --duration S --log L. Returns how many were written; the caller appends
+ * its own and the NULL terminator. */
+int tu_fw_argv(char **a, const char *fw, const char *daq, const char *ctrl, const char *ref,
+               const char *duration, const char *log_path);
 
 
 
