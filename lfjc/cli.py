@@ -326,9 +326,10 @@ def cmd_twin_compare(args) -> int:
     write_twin_compare(runs, cfg, out)
     print(tables_markdown(runs, cfg), end="")
     if args.ablation:
-        from lfjc.twin_compare import _atomic, ablation_markdown, run_ablation
+        from lfjc.atomic import write_text_atomic
+        from lfjc.twin_compare import ablation_markdown, run_ablation
         text = ablation_markdown(run_ablation(cfg, args.duration), cfg)
-        _atomic(out / "twin_ablation.md", text)
+        write_text_atomic(out / "twin_ablation.md", text)
         print(text, end="")
     print(f"wrote {out}/twin_tables.md, twin_metrics.json, twin_square.png, twin_sine.png and the twin CSV logs")
     return 0
@@ -383,7 +384,8 @@ def _bound_spec(text):
 
 def cmd_tune(args) -> int:
     from lfjc.config import parse_config
-    from lfjc.tune import TuneError, tune, write_atomic
+    from lfjc.atomic import write_text_atomic
+    from lfjc.tune import TuneError, tune
 
     cfg = _load(args)
     out = _check_out_path(args.out)
@@ -404,7 +406,7 @@ def cmd_tune(args) -> int:
     except TuneError as exc:
         raise UsageError(str(exc)) from None
     parse_config(r.config_text, str(out))  # the output must load before it is written
-    write_atomic(r.config_text, out)
+    write_text_atomic(out, r.config_text)
     if args.json:
         print(json.dumps({
             "controller": r.controller, "out": str(out), "status": r.status, "success": r.success,
@@ -457,7 +459,8 @@ def cmd_tuned_compare(args) -> int:
     from pathlib import Path
 
     from lfjc.config import load_config
-    from lfjc.tune import tuned_compare, tuned_compare_markdown, write_atomic
+    from lfjc.atomic import write_text_atomic
+    from lfjc.tune import tuned_compare, tuned_compare_markdown
 
     configs = {"lqr": load_config(args.lqr), "gdi": load_config(args.gdi), "agdi": load_config(args.agdi)}
     baseline = _load(args)
@@ -472,8 +475,8 @@ def cmd_tuned_compare(args) -> int:
     out.mkdir(parents=True, exist_ok=True)
     res = tuned_compare(configs, baseline, args.duration, overlay, out / "runs")
     md = tuned_compare_markdown(res)
-    write_atomic(md, out / "tuned_compare.md")
-    write_atomic(json.dumps(res, indent=2) + "\n", out / "tuned_compare.json")
+    write_text_atomic(out / "tuned_compare.md", md)
+    write_text_atomic(out / "tuned_compare.json", json.dumps(res, indent=2) + "\n")
     print(md, end="")
     print(f"wrote {out}/tuned_compare.md and tuned_compare.json")
     return 0

@@ -11,12 +11,12 @@ constant scaled, :func:`lfjc.derive.agdi.scale_bandwidth`) and writes, atomicall
 from __future__ import annotations
 
 import json
-import os
 import time
 from pathlib import Path
 
 import numpy as np
 
+from lfjc.atomic import write_text_atomic
 from lfjc.metrics import ITAE_UNITS, compute_metrics, itae
 
 SCENARIOS = ("square", "sine")
@@ -32,15 +32,6 @@ PAPER_ITAE = {
 # laws' time scale divided by these bandwidth factors (larger = more aggressive).
 LQR_R_SCALES = (0.1, 0.3, 1.0, 3.0, 10.0, 100.0)
 BANDWIDTH_SCALES = (0.5, 0.7, 1.0, 1.4, 2.0)
-
-
-def _atomic_write(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        tmp.write_text(text, encoding="utf-8")
-        tmp.replace(path)
-    finally:
-        tmp.unlink(missing_ok=True)
 
 
 def _metrics(res, square: bool) -> dict:
@@ -174,8 +165,8 @@ def run_compare(cfg, out_dir, duration: float | None = None, sensor: str = "idea
     t_fig = time.perf_counter()
     results["timing_s"] = {"main_runs": t_main - t_start, "deviation_runs": t_dev - t_main,
                            "sweep": t_sweep - t_dev, "figures": t_fig - t_sweep}
-    _atomic_write(out / "report.md", render_report(results))
-    _atomic_write(out / "results.json", json.dumps(results, indent=2, sort_keys=False) + "\n")
+    write_text_atomic(out / "report.md", render_report(results))
+    write_text_atomic(out / "results.json", json.dumps(results, indent=2, sort_keys=False) + "\n")
     return results
 
 

@@ -11,11 +11,11 @@
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
 from pathlib import Path
 
+from lfjc.atomic import write_text_atomic
 from lfjc import harness
 from lfjc.config import load_config
 from lfjc.derive import CONTROLLERS, build_controller
@@ -24,12 +24,6 @@ from lfjc.metrics import compute_metrics
 from lfjc.sim import ClosedLoop
 
 REFERENCES = ("square", "sine")
-
-
-def _atomic_write(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
 
 
 def run_demo(out: Path, config=None, say=print) -> int:
@@ -99,11 +93,11 @@ def run_demo(out: Path, config=None, say=print) -> int:
     if study_md.exists():
         body = study_md.read_text().replace("](", "](study/")
         lines += ["## Simulation study (paper Tables 1-2, Figs. 4-6)", "", body]
-    _atomic_write(out / "report.md", "\n".join(lines) + "\n")
+    write_text_atomic(out / "report.md", "\n".join(lines) + "\n")
     summary = {f"{c}/{r}": {"harness": {k: fw[k] for k in ("itae_xc", "itae_xjc", "peak_u", "rms_u")},
                             "python": {k: py[k] for k in ("itae_xc", "itae_xjc", "peak_u", "rms_u")}}
                for c, r, fw, py in rows}
-    _atomic_write(out / "harness_results.json", json.dumps(summary, indent=2, sort_keys=True) + "\n")
+    write_text_atomic(out / "harness_results.json", json.dumps(summary, indent=2, sort_keys=True) + "\n")
     say(f"report: {out / 'report.md'}")
     say(f"figures: {study}/fig4_square.png, fig5_sine.png, fig6_voltage.png, fig_tradeoff.png")
     return 0

@@ -30,6 +30,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from lfjc.atomic import write_text_atomic
 from lfjc.logs import LogError
 from lfjc.model import PARAM_NAMES
 from lfjc.twin import N_THETA, TWIN_PARAM_NAMES, twin_plant_step
@@ -290,11 +291,4 @@ def write_config(cfg, ident: Identified, log: Log, path) -> Path:
         head.append(f"# {n} = {v:.6g} +/- {s:.3g} (1 sigma, Gauss-Newton) {_UNITS.get(n, '')}")
     text = "\n".join(head) + "\n\n" + new.to_toml()
     parse_config(text, str(path))  # must load back; raises ConfigError otherwise
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        tmp.write_text(text, encoding="utf-8")
-        tmp.replace(path)
-    finally:
-        tmp.unlink(missing_ok=True)
-    return path
+    return write_text_atomic(path, text)

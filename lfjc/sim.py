@@ -28,6 +28,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from lfjc.atomic import atomic_path
 from lfjc.derive import ControllerLaw
 from lfjc.model import param_vector, plant_step_affine, plant_step_parametric
 from lfjc.model.sensor import NZ as VF_NZ
@@ -295,11 +296,6 @@ class ClosedLoop:
 def write_csv(result: SimResult, path) -> None:
     """The run as CSV (header ``t,r,x_c,x_jc,v_c,v_jc,u,...``), written atomically."""
     cols = result.columns()
-    path = Path(path)
     data = np.column_stack(list(cols.values()))
-    tmp = path.with_name(path.name + f".{os.getpid()}.tmp")
-    try:
+    with atomic_path(path) as tmp:
         np.savetxt(tmp, data, delimiter=",", header=",".join(cols), comments="", fmt="%.17g")
-        tmp.replace(path)
-    finally:
-        tmp.unlink(missing_ok=True)

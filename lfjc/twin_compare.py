@@ -12,9 +12,9 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from pathlib import Path
 
+from lfjc.atomic import write_text_atomic
 from lfjc.metrics import compute_metrics
 
 CONTROLLERS = ("lqr", "gdi", "agdi")
@@ -139,11 +139,11 @@ def write_twin_compare(runs: dict, cfg, out_dir, controllers=CONTROLLERS) -> lis
     out_dir = Path(out_dir)
     written = []
     md = out_dir / "twin_tables.md"
-    _atomic(md, tables_markdown(runs, cfg, controllers))
+    write_text_atomic(md, tables_markdown(runs, cfg, controllers))
     written.append(md)
     metrics = {f"{n}/{r}/{k}": cell[k][1] for (n, r), cell in runs.items() for k in ("ideal", "twin")}
     js = out_dir / "twin_metrics.json"
-    _atomic(js, json.dumps({"twin": {k: getattr(cfg.twin, k) for k in cfg.twin.__dataclass_fields__},
+    write_text_atomic(js, json.dumps({"twin": {k: getattr(cfg.twin, k) for k in cfg.twin.__dataclass_fields__},
                             "metrics": metrics}, indent=2, sort_keys=True, default=float) + "\n")
     written.append(js)
     for ref in REFERENCES:
@@ -155,15 +155,6 @@ def write_twin_compare(runs: dict, cfg, out_dir, controllers=CONTROLLERS) -> lis
             write_csv(runs[(n, ref)]["twin"][0], csv)
             written.append(csv)
     return written
-
-
-def _atomic(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        tmp.write_text(text, encoding="utf-8")
-        tmp.replace(path)
-    finally:
-        tmp.unlink(missing_ok=True)
 
 
 def summary_numbers(runs: dict) -> dict:
