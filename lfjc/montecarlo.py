@@ -23,11 +23,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from lfjc.atomic import write_text_atomic
 from lfjc.metrics import itae
 from lfjc.reference import reference_samples
-from lfjc.twin import MISMATCH_PARAMS, TwinLoop, twin_theta
+from lfjc.twin import MISMATCH_PARAMS, UNCERTAINTY, TwinLoop, twin_theta
 
-DEFAULT_SPREAD = 0.2
+DEFAULT_SPREAD = UNCERTAINTY
 DEFAULT_BATCH = 25
 
 
@@ -251,26 +252,16 @@ def write_outputs(res: MonteCarloResult, out_dir) -> list:
                 f"{v:.9g}" for v in (r.itae_xc[i], r.itae_xjc[i], r.peak_x[i], r.peak_u[i], r.sat_fraction[i])
             ] + [str(int(r.finite[i]))]
             rows.append(",".join(vals))
-    written.append(_write_text(out_dir / "montecarlo.csv", "\n".join(rows) + "\n"))
-    written.append(_write_text(out_dir / "montecarlo.md", summary_table(res)))
+    written.append(write_text_atomic(out_dir / "montecarlo.csv", "\n".join(rows) + "\n"))
+    written.append(write_text_atomic(out_dir / "montecarlo.md", summary_table(res)))
     meta = {"reference": res.reference, "duration_s": res.duration, "runs": len(res.factors),
             "spread": res.spread, "seed": res.seed, "uncertain": list(MISMATCH_PARAMS),
             "distribution": "independent uniform factors", "itae_units": "m s^2",
             "wall_time_s": res.wall_time, "compile_time_s": res.compile_time, "run_times_s": res.run_times, "cpu_times_s": res.cpu_times,
             "summary": res.summary()}
-    written.append(_write_text(out_dir / "montecarlo.json", json.dumps(meta, indent=2, sort_keys=True) + "\n"))
+    written.append(write_text_atomic(out_dir / "montecarlo.json", json.dumps(meta, indent=2, sort_keys=True) + "\n"))
     written.append(plot_montecarlo(res, out_dir / "montecarlo.png"))
     return written
-
-
-def _write_text(path, text: str):
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        tmp.write_text(text)
-        tmp.replace(path)
-    finally:
-        tmp.unlink(missing_ok=True)
-    return path
 
 
 def plot_montecarlo(res: MonteCarloResult, path):

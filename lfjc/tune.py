@@ -55,10 +55,10 @@ import numpy as np
 from lfjc.derive import ControllerLaw, build_controller
 from lfjc.diffsim import PATHS, DiffSim, spectral_radius
 from lfjc.model import PARAM_NAMES, linearize, param_vector
+from lfjc.twin import MISMATCH_PARAMS, UNCERTAINTY
 
 SCENARIOS = ("square", "sine", "both")
-UNCERTAIN_PARAMS = ("K_s", "m_jc", "B_eq", "B_eqjc")
-UNCERTAINTY = 0.20  # half-width of the uniform box, fraction of nominal
+UNCERTAIN_PARAMS = MISMATCH_PARAMS  # the box of lfjc.twin, shared with the Monte Carlo study
 LQR_TUNED = ("position_budget", "velocity_budget")
 SDA_ITERATIONS = 30
 # IPOPT stopping: converged (tol) or "acceptable": 5 iterations in a row with the relative
@@ -494,17 +494,6 @@ def _tuned_header(r: TuneResult) -> str:
         "",
     ]
     return "\n".join(lines) + "\n"
-
-
-def write_atomic(text: str, path) -> None:
-    from pathlib import Path
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        tmp.write_text(text, encoding="utf-8")
-        tmp.replace(path)
-    finally:
-        tmp.unlink(missing_ok=True)
 
 
 # --- tuned-vs-tuned comparison -------------------------------------------------------------

@@ -34,7 +34,10 @@ from lfjc.reference import reference_samples
 from lfjc.sim import CHUNK, NativeFunction, SimResult, native
 
 TWIN_PARAM_NAMES = PARAM_NAMES + ("coulomb_c", "coulomb_jc")
+# The weakly sourced parameters, and the stated uncertainty on them (half-width of a uniform
+# box, fraction of nominal) used by the Monte Carlo study and robust tuning alike.
 MISMATCH_PARAMS = ("K_s", "m_jc", "B_eq", "B_eqjc")
+UNCERTAINTY = 0.2
 N_THETA = len(TWIN_PARAM_NAMES)
 
 
