@@ -5,7 +5,7 @@
    baked gains and runtime gains, beside calling the very same CasADi Function from Python.
 2. The gain-tuning loop, end to end: edit a gain in a config file -> `lfjc codegen` (a fresh
    process, as a user runs it) -> compile the double tree -> equivalence smoke test (C step
-   vs the Python law on 1000 inputs, and a 10 s C closed loop vs lfjc.sim). The compile is
+   vs the Python law on 1000 inputs, and a 10 s C closed loop vs lfjc.sim.simulate). The compile is
    incremental (objects cached by content, see lfjc.codegen.build), as make would rebuild
    the firmware; a full rebuild of the same tree is timed beside it.
 
@@ -35,9 +35,9 @@ from lfjc.codegen import CFLAGS, generate
 from lfjc.codegen.build import EXACT, VERIFY_DIR, GeneratedLib, compile_tree, find_cc
 from lfjc.codegen.functions import controller_functions
 from lfjc.codegen.tree import write_tree
-from lfjc.config import DEFAULT_CONFIG, load_config
+from lfjc.core.config import DEFAULT_CONFIG, load_config
 from lfjc.derive import CONTROLLERS, build_controller
-from lfjc.sim import ClosedLoop
+from lfjc.sim.simulate import ClosedLoop
 
 OPT = "-O2"
 
@@ -156,7 +156,7 @@ def import_time(module: str, repeat: int = 3) -> float:
 def single_precision_itae(cfg, work: Path) -> dict:
     """``{(controller, sensor, reference): (dev x_c, dev x_jc)}``: relative ITAE deviation of
     the single-precision closed loop from the double one (both generated C), 10 s."""
-    from lfjc.metrics import itae
+    from lfjc.sim.metrics import itae
     write_tree(generate(cfg), work / "itae_gen")
     lib_d = GeneratedLib(compile_tree(work / "itae_gen", work / "itae_d.so", OPT))
     lib_f = GeneratedLib(compile_tree(work / "itae_gen" / "single", work / "itae_f.so", OPT), "float")

@@ -5,7 +5,7 @@ For each controller (1 kHz, 4 RK4 substeps, ideal sensor, square wave, T = 10 s)
 reverse-mode derivative into an empty cache, (3) one evaluation of the metrics, (4) the
 gradient of ITAE_xjc + ITAE_xc with respect to the gains and the 13 plant parameters,
 compiled and on CasADi's virtual machine (medians). With ``--tune`` it also runs
-``lfjc.tune.tune`` with the default settings (``--scenario both``, optional ``--robust N``)
+``lfjc.studies.tune.tune`` with the default settings (``--scenario both``, optional ``--robust N``)
 and reports wall time, IPOPT status and iterations.
 
     .venv/bin/python benchmarks/bench_diffsim.py [--repeat 5] [--path ideal|twin] [--tune] [--robust N]
@@ -23,7 +23,7 @@ import numpy as np
 
 from timing import median_time  # benchmarks/timing.py
 
-from lfjc.config import load_config
+from lfjc.core.config import load_config
 from lfjc.derive import CONTROLLERS, build_controller
 
 
@@ -47,10 +47,10 @@ def main():
     args = ap.parse_args()
     cfg = load_config()
     if args.path == "twin":
-        from lfjc.twin import apply_twin_overlay, default_twin_overlay
+        from lfjc.sim.twin import apply_twin_overlay, default_twin_overlay
         cfg = apply_twin_overlay(cfg, default_twin_overlay())
     os.environ["LFJC_CACHE_DIR"] = tempfile.mkdtemp(prefix="lfjc-bench-diffsim-")
-    from lfjc.diffsim import DiffSim, performance_function  # after the cache dir is set
+    from lfjc.sim.diffsim import DiffSim, performance_function  # after the cache dir is set
 
     print(f"10 s closed loop, 1 kHz, 4 RK4 substeps, {args.path} path, square wave; "
           "gradient of ITAE_xjc + ITAE_xc w.r.t. gains and 13 plant parameters")
@@ -78,7 +78,7 @@ def main():
         print(f"        goal: gradient of a 10 s ITAE <= 1 s: {goal} ({t_grad:.3f} s compiled, "
               f"{t_grad_vm:.3f} s VM)")
     if args.tune:
-        from lfjc.tune import tune
+        from lfjc.studies.tune import tune
         print(f"tuning runs: scenario both, robust {args.robust}, defaults (bound factor 10, max 200 "
               "iterations, L-BFGS); wall time includes building and compiling")
         for name in args.controllers.split(","):

@@ -29,9 +29,9 @@ def main(argv=None) -> int:
     if args.cold:
         os.environ["LFJC_CACHE_DIR"] = tempfile.mkdtemp(prefix="lfjc-bench-mc-")
 
-    from lfjc.config import load_config
-    from lfjc.montecarlo import run_montecarlo, summary_table
-    from lfjc.twin import apply_twin_overlay
+    from lfjc.core.config import load_config
+    from lfjc.studies.montecarlo import run_montecarlo, summary_table
+    from lfjc.sim.twin import apply_twin_overlay
 
     cfg = load_config()
     if args.twin:

@@ -1,6 +1,6 @@
 """Simulation-core benchmark: a 10 s closed-loop LQR run at 1 kHz with 4 RK4 substeps.
 
-Times, in the same run, (1) the compiled CasADi loop of lfjc.sim, (2) the same loop on
+Times, in the same run, (1) the compiled CasADi loop of lfjc.sim.simulate, (2) the same loop on
 CasADi's virtual machine, (3) a plain Python/numpy per-step RK4 loop, (4) scipy's solve_ivp
 with the voltage held over each sample; prints medians and ratios. Compilation is timed
 separately, into an empty cache.
@@ -20,12 +20,12 @@ from scipy.integrate import solve_ivp
 
 from timing import median_time  # benchmarks/timing.py
 
-from lfjc.config import load_config
+from lfjc.core.config import load_config
 from lfjc.derive.lqr import build_lqr
 from lfjc.model import linearize
-from lfjc.reference import reference_samples
-from lfjc.sim import ClosedLoop
-from lfjc.sim_reference import simulate_state_feedback_numpy
+from lfjc.signals.reference import reference_samples
+from lfjc.sim.simulate import ClosedLoop
+from lfjc.sim.sim_reference import simulate_state_feedback_numpy
 
 
 def solve_ivp_loop(cfg, K, refs):
@@ -70,7 +70,7 @@ def main():
 
     print(f"10 s closed loop, 1 kHz, {cfg.sampling.rk4_substeps} RK4 substeps, LQR, sine (median of runs)")
     print(f"  generate + compile (empty cache)  {t_build * 1e3:9.1f} ms   (once per controller structure)")
-    print(f"  compiled CasADi loop (lfjc.sim)   {t_compiled * 1e3:9.2f} ms")
+    print(f"  compiled CasADi loop (lfjc.sim.simulate)   {t_compiled * 1e3:9.2f} ms")
     print(f"  CasADi virtual machine            {t_vm * 1e3:9.2f} ms   ratio {t_vm / t_compiled:7.1f}x")
     print(f"  plain Python/numpy RK4 loop       {t_numpy * 1e3:9.1f} ms   ratio {t_numpy / t_compiled:7.1f}x")
     print(f"  scipy solve_ivp per sample        {t_ivp * 1e3:9.1f} ms   ratio {t_ivp / t_compiled:7.1f}x")

@@ -1,4 +1,4 @@
-"""The margin line search of docs/tuning.md, section 8 (lfjc.tune.margin_line_search), for every
+"""The margin line search of docs/tuning.md, section 8 (lfjc.studies.tune.margin_line_search), for every
 controller, from a config whose bandwidths are the unscaled ones; prints the scale found, the
 worst margins over the nominal and PLANTS sampled plants and the wall time of each search.
 
@@ -10,8 +10,8 @@ were found from); PLANTS defaults to 8.
 import sys
 import time
 
-from lfjc.config import load_config
-from lfjc.tune import margin_line_search
+from lfjc.core.config import load_config
+from lfjc.studies.tune import margin_line_search
 
 cfg = load_config(sys.argv[1] if len(sys.argv) > 1 else "configs/tuning/defaults_2026-12-13.toml")
 plants = int(sys.argv[2]) if len(sys.argv) > 2 else 8

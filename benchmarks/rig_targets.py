@@ -5,7 +5,7 @@
 TWIN_DIR is the output of `lfjc twin-compare --config CONFIG --out TWIN_DIR` (its CSV logs and
 twin_metrics.json). Prints, per controller: the margins of the rig loop with one sample of
 delay (`lfjc margins --sensor rig --delay 1`) and the worst over the nominal and 8 plants of
-the +-20 % box (lfjc.tune.worst_margins, seed 0); the RMS voltage over the last 2 s of the twin's
+the +-20 % box (lfjc.studies.tune.worst_margins, seed 0); the RMS voltage over the last 2 s of the twin's
 sine run; the time the twin's square-wave command spends at the voltage limit later than
 0.3 s after a step; the twin-to-ideal ITAE ratios.
 """
@@ -16,9 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
-from lfjc.config import load_config
-from lfjc.margins import analyze
-from lfjc.tune import plant_configs, worst_margins
+from lfjc.core.config import load_config
+from lfjc.studies.margins import analyze
+from lfjc.studies.tune import plant_configs, worst_margins
 
 cfg = load_config(sys.argv[1])
 out = Path(sys.argv[2])

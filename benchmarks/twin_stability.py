@@ -4,10 +4,10 @@ GDI and AGDI with their loop bandwidths scaled by each factor given.
     .venv/bin/python benchmarks/twin_stability.py CONFIG FACTOR [FACTOR ...]
 """
 import sys
-from lfjc.config import load_config
+from lfjc.core.config import load_config
 from lfjc.derive import build_controller
-from lfjc.twin import apply_twin_overlay, default_twin_overlay
-from lfjc.diffsim import spectral_radius
+from lfjc.sim.twin import apply_twin_overlay, default_twin_overlay
+from lfjc.sim.diffsim import spectral_radius
 cfg = load_config(sys.argv[1])
 for ctrl in ("gdi", "agdi"):
     for s in [float(a) for a in sys.argv[2:]]:

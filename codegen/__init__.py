@@ -7,10 +7,10 @@ is byte-for-byte reproducible and the drift check is a comparison of two dicts.
 Layout (``single/`` repeats everything with ``lfjc_real = float``)::
 
     lfjc_api.h                      types + config constants
-    lfjc_log_schema.h               the harness's log columns (lfjc.log_schema)
+    lfjc_log_schema.h               the harness's log columns (lfjc.core.log_schema)
     lfjc_plant.{h,c}                lfjc_plant_step (virtual cart)
     lfjc_vfilter.{h,c}              velocity filter
-    lfjc_reference.{h,c}            reference signals (square, sine) of lfjc.reference
+    lfjc_reference.{h,c}            reference signals (square, sine) of lfjc.signals.reference
     lfjc_sensor.{h,c}               the virtual cart's encoder counts and DAC (lfjc.model.sensor)
     lfjc_<name>.{h,c}               controller API (lqr, gdi, agdi)
     lfjc_<x>_casadi.{h,c}           CasADi's raw code behind each API (private);
@@ -29,7 +29,7 @@ from pathlib import Path
 
 import casadi as ca
 
-from lfjc import log_schema
+from lfjc.core import log_schema
 from lfjc.codegen import wrappers
 from lfjc.codegen.casadi_c import CASADI_OPTIONS, casadi_sources
 from lfjc.codegen.cmake import cmake_files
@@ -38,9 +38,9 @@ from lfjc.codegen.functions import (controller_functions, plant_functions, refer
 from lfjc.derive import CONTROLLERS, build_controller
 from lfjc.model import PARAM_NAMES, param_vector
 from lfjc.model.sensor import NZ as VF_NZ
-from lfjc.project import CODEGEN_OUT
+from lfjc.core.project import CODEGEN_OUT
 
-DEFAULT_OUT = CODEGEN_OUT  # generated_c/ of the project; None outside a project (lfjc.project)
+DEFAULT_OUT = CODEGEN_OUT  # generated_c/ of the project; None outside a project (lfjc.core.project)
 MANIFEST = "manifest.json"
 PRECISIONS = {"double": "", "float": "single/"}
 

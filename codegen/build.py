@@ -25,7 +25,7 @@ import numpy as np
 
 from lfjc.codegen import CFLAGS
 from lfjc.derive import CONTROLLERS
-from lfjc.native import cache_dir, private_dir, store, verified
+from lfjc.core.native import cache_dir, private_dir, store, verified
 
 VERIFY_DIR = Path(__file__).resolve().parent / "verify"
 EXACT = CFLAGS["exact"]

@@ -20,7 +20,7 @@ only renamed so the symbols of all files can be linked into one program:
     lfjc_sensor_casadi_dac    (u)                     -> v           saturated, nearest DAC code
     lfjc_sensor_casadi_dac_saturate (u)               -> v           saturated only (ideal path)
 
-``u`` is saturated at the voltage limit exactly as ``lfjc.sim`` does after the controller,
+``u`` is saturated at the voltage limit exactly as ``lfjc.sim.simulate`` does after the controller,
 so the C command is the simulated one.
 
 The controller Functions carry the finite guard of :mod:`lfjc.derive.guard`: ``ok`` is 1
@@ -38,8 +38,8 @@ from lfjc.derive import ControllerLaw
 from lfjc.derive.guard import guarded
 from lfjc.model import PARAM_NAMES, _SymParams, coulomb_forces, plant_rhs, plant_step, plant_step_parametric, rk4
 from lfjc.model.sensor import encoder_counts, quantize_voltage, saturate, vfilter_functions
-from lfjc.reference import KINDS as REFERENCE_KINDS
-from lfjc.reference import reference_function
+from lfjc.signals.reference import KINDS as REFERENCE_KINDS
+from lfjc.signals.reference import reference_function
 
 
 def _sx(f: ca.Function) -> ca.Function:
@@ -92,7 +92,7 @@ def plant_step_forces(substeps: int) -> ca.Function:
     generalized forces ``f`` (N, cart and joint cart) and the smooth Coulomb friction
     :func:`lfjc.model.coulomb_forces` of ``theta[13:15]`` (N) with velocity scale ``v_s``:
     ``theta`` is ``[plant parameters (PARAM_NAMES), coulomb_c, coulomb_jc]``, the simulated
-    plant of a scenario (``lfjc.scenario.Scenario.plant_theta``)."""
+    plant of a scenario (``lfjc.sim.scenario.Scenario.plant_theta``)."""
     nth = len(PARAM_NAMES)
     x, u, f = ca.SX.sym("x", 4), ca.SX.sym("u"), ca.SX.sym("f", 2)
     th, h, v_s = ca.SX.sym("theta", nth + 2), ca.SX.sym("h"), ca.SX.sym("v_s")
@@ -113,7 +113,7 @@ def vfilter_functions_c(cfg) -> dict[str, ca.Function]:
 
 
 def reference_functions() -> dict[str, ca.Function]:
-    """The reference signals of :mod:`lfjc.reference`, keyed by kind (square, sine)."""
+    """The reference signals of :mod:`lfjc.signals.reference`, keyed by kind (square, sine)."""
     return {k: renamed(reference_function(k), f"lfjc_reference_casadi_{k}") for k in REFERENCE_KINDS}
 
 

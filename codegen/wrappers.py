@@ -268,7 +268,7 @@ int lfjc_vfilter_step(const lfjc_real pos[2], lfjc_real z[LFJC_VFILTER_NZ], lfjc
 # --- reference signals -------------------------------------------------------------------
 
 def reference_header() -> str:
-    return f"""{_note("the reference signals of lfjc/reference.py")}
+    return f"""{_note("the reference signals of lfjc/signals/reference.py")}
 #ifndef LFJC_REFERENCE_H
 #define LFJC_REFERENCE_H
 

@@ -8,7 +8,7 @@ Every controller is a :class:`ControllerLaw` whose ``step`` Function has the sig
 ``[r, r', r'', r''', r'''']``, ``z`` the controller's own discrete-time state (advanced at
 T_s inside the Function), ``p`` its tunable parameters (gains) and ``u`` the voltage command,
 clamped to the configured limit. ``init: (y0[4], ref0[5], p[np]) -> z0[nz]`` gives the initial
-state. The same Functions are simulated (``lfjc.sim``) and code-generated (``lfjc.codegen``):
+state. The same Functions are simulated (``lfjc.sim.simulate``) and code-generated (``lfjc.codegen``):
 ``law.with_constant_gains()`` bakes ``p`` in as constants for the default generated C.
 """
 

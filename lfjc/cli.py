@@ -51,7 +51,7 @@ def _positive_float(name):
     return conv
 
 
-from lfjc.config import MAX_DURATION_S  # noqa: E402  (one hour; the config module holds the budgets)
+from lfjc.core.config import MAX_DURATION_S  # noqa: E402  (one hour; the config module holds the budgets)
 
 
 def _limit_count(name):
@@ -76,7 +76,7 @@ def _check_duration(args) -> None:
     given = {k: getattr(args, k, None) for k in ("duration", "frequency", "amplitude")}
     if all(v is None for v in given.values()):
         return
-    from lfjc.config import check_run, load_config
+    from lfjc.core.config import check_run, load_config
     cfg = load_config(getattr(args, "config", None))
     T_s = cfg.sampling.T_s
     d = given["duration"]
@@ -98,12 +98,12 @@ def _nonneg_float(name):
 
 
 def _load(args):
-    from lfjc.config import load_config
+    from lfjc.core.config import load_config
     return load_config(args.config)
 
 
 def _print_metrics(m: dict, as_json: bool, extra: dict | None = None) -> None:
-    from lfjc.metrics import json_ready, nonfinite_metric
+    from lfjc.sim.metrics import json_ready, nonfinite_metric
     bad = nonfinite_metric(m)
     if bad:
         raise UsageError(f"metric {bad} is not finite (the run's values are too large to integrate)")
@@ -173,7 +173,7 @@ def _add_figure_options(p, directory: bool) -> None:
 
 
 def _columns_arg(text):
-    from lfjc.logs import LogError, parse_columns
+    from lfjc.io.logs import LogError, parse_columns
     try:
         return parse_columns(text)
     except LogError as exc:
@@ -231,7 +231,7 @@ def _check_out_path(path, option="--out", suffixes=None):
     return p
 
 
-# --- plant scenarios (lfjc.scenario) ------------------------------------------------------
+# --- plant scenarios (lfjc.sim.scenario) ------------------------------------------------------
 
 POSITION_LIMIT_EXIT = 10  # the harness's exit code for its position_limit stop
 
@@ -240,7 +240,7 @@ def _scenario_arg(path):
     """The scenario of a ``--scenario`` / ``--plant-scenario`` option (None if not given)."""
     if path is None:
         return None
-    from lfjc.scenario import load_scenario
+    from lfjc.sim.scenario import load_scenario
     return load_scenario(path)
 
 
@@ -272,14 +272,14 @@ def _check_out_dir(path, option="--out", parents=False):
 
 def _check_in_file(path, option):
     """An input file given by path: it must be a regular file (a FIFO would block)."""
-    from lfjc.logs import open_regular
+    from lfjc.io.logs import open_regular
     open_regular(path, option.lstrip("-"), error=UsageError).close()
 
 
 def cmd_simulate(args) -> int:
     from lfjc.derive import build_controller
-    from lfjc.metrics import compute_metrics
-    from lfjc.sim import ClosedLoop
+    from lfjc.sim.metrics import compute_metrics
+    from lfjc.sim.simulate import ClosedLoop
 
     cfg = _load(args)
     scenario = _scenario_arg(args.scenario)
@@ -293,7 +293,7 @@ def cmd_simulate(args) -> int:
         sensor = args.sensor or "ideal"
         res = ClosedLoop(cfg, law, sensor).run(args.reference, args.duration, args.frequency, args.amplitude)
     else:
-        from lfjc.twin import TwinLoop
+        from lfjc.sim.twin import TwinLoop
         sensor = scenario.sensor
         res = TwinLoop(cfg, law, scenario=scenario).run(args.reference, args.duration, frequency=args.frequency,
                                                         amplitude=args.amplitude)
@@ -304,10 +304,10 @@ def cmd_simulate(args) -> int:
     if not all(math.isfinite(v) for v in (m["itae_xc"], m["itae_xjc"], m["peak_u"])):
         print(f"lfjc: error: the {args.controller} simulation produced non-finite values", file=sys.stderr)
         return 1
-    from lfjc.logs import write_result
+    from lfjc.io.logs import write_result
     write_result(res, out, sidecar={"reference": args.reference, "config_sha256": cfg.sha256, "sensor": sensor})
     if plot:
-        from lfjc.plots import plot_run
+        from lfjc.io.plots import plot_run
         dist = scenario.disturbance_samples(res.t) if scenario is not None and scenario.has_disturbance else None
         plot_run(res, plot, disturbance=dist, reference=args.reference)
     extra = {"controller": args.controller, "reference": args.reference, "sensor": sensor}
@@ -401,7 +401,7 @@ def cmd_export(args) -> int:
 
 
 def _not_into_package(path) -> None:
-    from lfjc.project import ProjectError, check_writable
+    from lfjc.core.project import ProjectError, check_writable
     try:
         check_writable(path)
     except ProjectError as exc:
@@ -409,7 +409,7 @@ def _not_into_package(path) -> None:
 
 
 def cmd_init(args) -> int:
-    from lfjc.project import InitError, init_project
+    from lfjc.core.project import InitError, init_project
 
     try:
         files = init_project(args.dir, force=args.force)
@@ -431,7 +431,7 @@ def _version_text() -> str:
 def cmd_paper_conditions(args) -> int:
     from pathlib import Path
 
-    from lfjc.paper_conditions import write_study
+    from lfjc.studies.paper_conditions import write_study
 
     cfg = _load(args)
     out = _check_out_dir(args.out)
@@ -445,7 +445,7 @@ def cmd_paper_conditions(args) -> int:
 
 
 def cmd_ablation(args) -> int:
-    from lfjc.ablation import write_study
+    from lfjc.studies.ablation import write_study
 
     cfg = _load(args)
     out = _check_out_dir(args.out)
@@ -463,20 +463,20 @@ def cmd_ablation(args) -> int:
 
 
 def cmd_analyze(args) -> int:
-    from lfjc.logs import load_log, log_metrics
+    from lfjc.io.logs import load_log, log_metrics
 
     plot = _check_out_path(args.plot, "--plot", FIGURE) if args.plot is not None else None
     cols = load_log(args.log, args.columns)
     m = log_metrics(cols, path=args.log)
     if plot:
-        from lfjc.plots import plot_log
+        from lfjc.io.plots import plot_log
         plot_log(cols, None, plot)
     _print_metrics(m, args.json, {"log": str(args.log)})
     return 0
 
 
 def cmd_build(args) -> int:
-    from lfjc import harness
+    from lfjc.hardware import harness
 
     binary = harness.build(quiet=not args.verbose)
     print(f"built {binary}")
@@ -486,7 +486,7 @@ def cmd_build(args) -> int:
 def _generated_config_sha256() -> str:
     import re
 
-    from lfjc.harness import GENERATED_DIR
+    from lfjc.hardware.harness import GENERATED_DIR
     api = GENERATED_DIR / "lfjc_api.h"
     if not api.exists():
         raise UsageError(f"{api} not found: run 'lfjc codegen' first")
@@ -495,7 +495,7 @@ def _generated_config_sha256() -> str:
 
 
 def cmd_run(args) -> int:
-    from lfjc import harness
+    from lfjc.hardware import harness
 
     if args.daq == "serial":
         return _run_serial(args)
@@ -544,7 +544,7 @@ def cmd_run(args) -> int:
     with contextlib.ExitStack() as stack:
         if args.daq == "quanser":
             # The rig: its wiring from [rig] and the carts' centre from `lfjc rig home`.
-            from lfjc import rig
+            from lfjc.hardware import rig
             if args.calibration is None:
                 raise UsageError("--daq quanser needs --calibration FILE (write one with 'lfjc rig home')")
             try:
@@ -557,7 +557,7 @@ def cmd_run(args) -> int:
 
 def _run_with_files(args, cfg, scenario, fw) -> int:
     """The harness run with the flat files it reads (scenario, live gains) in a temporary folder."""
-    from lfjc import harness
+    from lfjc.hardware import harness
 
     gains_text = gains_of = None
     if getattr(args, "gains", None) is not None:
@@ -581,7 +581,7 @@ def _run_with_files(args, cfg, scenario, fw) -> int:
             fw += ["--scenario", str(sc_file)]
         on_reload = None
         if gains_text is not None:
-            from lfjc.atomic import write_text_atomic
+            from lfjc.core.atomic import write_text_atomic
             g_file = Path(d) / "gains.txt"
             g_file.write_text(gains_text)
             fw += ["--gains", str(g_file)]
@@ -592,8 +592,8 @@ def _run_with_files(args, cfg, scenario, fw) -> int:
 
 
 def _run_serial(args) -> int:
-    """``lfjc run --daq serial``: a run on the flashed STM32F4 board (lfjc.board)."""
-    from lfjc import board, harness
+    """``lfjc run --daq serial``: a run on the flashed STM32F4 board (lfjc.hardware.board)."""
+    from lfjc.hardware import board, harness
 
     for opt, bad in (("--fast", args.fast), ("--fault", args.fault), ("--board", args.board)):
         if bad:
@@ -632,7 +632,7 @@ def _run_serial(args) -> int:
 
 
 def cmd_flash(args) -> int:
-    from lfjc import board
+    from lfjc.hardware import board
 
     why = board.missing_tools()
     if why:
@@ -664,7 +664,7 @@ def _run_to_mat(args, log) -> int:
     import argparse as _ap
     import os
 
-    from lfjc.logs import read_log, write_mat
+    from lfjc.io.logs import read_log, write_mat
     tmp = log.with_name(f".{log.stem}.{os.getpid()}.run.csv")
     side = tmp.with_name(tmp.name + ".json")
     try:
@@ -682,7 +682,7 @@ def cmd_rig(args) -> int:
     """``lfjc rig check`` / ``lfjc rig home`` through the harness binary."""
     from pathlib import Path
 
-    from lfjc import rig
+    from lfjc.hardware import rig
 
     cfg = _load(args)
     out = _check_out_path(args.out, "--out", (".json",))
@@ -707,8 +707,8 @@ def cmd_rig(args) -> int:
 
 
 def cmd_pil(args) -> int:
-    from lfjc import pil
-    from lfjc.metrics import compute_metrics
+    from lfjc.studies import pil
+    from lfjc.sim.metrics import compute_metrics
 
     cfg = _load(args)
     log = _check_out_path(args.log, "--log", LOG)
@@ -722,7 +722,7 @@ def cmd_pil(args) -> int:
     if not all(math.isfinite(v) for v in (m["itae_xc"], m["itae_xjc"], m["peak_u"])):
         print(f"lfjc: error: the {args.controller} PIL run produced non-finite values", file=sys.stderr)
         return 1
-    from lfjc.logs import write_result
+    from lfjc.io.logs import write_result
     write_result(pil.csv_result(res), log)
     n = res.step_instructions
     mcu = {"mcu_step_instructions_mean": float(n.mean()), "mcu_step_instructions_max": int(n.max()),
@@ -738,7 +738,7 @@ def cmd_pil(args) -> int:
 def cmd_demo(args) -> int:
     from pathlib import Path
 
-    from lfjc.demo import run_demo
+    from lfjc.studies.demo import run_demo
     _check_out_dir(args.out, parents=True)
     if args.config is not None:
         _load(args)
@@ -747,7 +747,7 @@ def cmd_demo(args) -> int:
 
 def _twin_config(args):
     """The config with ``--twin`` applied (``'none'``: as is)."""
-    from lfjc.twin import apply_twin_overlay, default_twin_overlay
+    from lfjc.sim.twin import apply_twin_overlay, default_twin_overlay
 
     cfg = _load(args)
     overlay = getattr(args, "twin", None)
@@ -765,8 +765,8 @@ def _out_dir(path):
 
 
 def cmd_identify(args) -> int:
-    from lfjc.identify import identify, read_log, write_config
-    from lfjc.logs import check_period
+    from lfjc.studies.identify import identify, read_log, write_config
+    from lfjc.io.logs import check_period
 
     cfg = _load(args)
     _required(args, "save_config", "--save-config")
@@ -801,7 +801,7 @@ def cmd_identify(args) -> int:
     print(ident.report())
     fits = None
     if plot is not None or validate is not None:
-        from lfjc.identify import replay
+        from lfjc.studies.identify import replay
         try:
             fits = [replay(cfg, ident, log, "identification", args.interval)]
             if validate is not None:
@@ -816,14 +816,14 @@ def cmd_identify(args) -> int:
     write_config(cfg, ident, log, out)
     print(f"wrote {out}")
     if plot is not None:
-        from lfjc.identify import plot_fit
+        from lfjc.studies.identify import plot_fit
         plot_fit(fits, plot)
         print(f"wrote {plot}")
     return 0
 
 
 def cmd_montecarlo(args) -> int:
-    from lfjc.montecarlo import run_montecarlo, summary_table, write_outputs
+    from lfjc.studies.montecarlo import run_montecarlo, summary_table, write_outputs
 
     scenario = _scenario_arg(args.scenario)
     if scenario is not None and args.twin != "none":
@@ -840,7 +840,7 @@ def cmd_montecarlo(args) -> int:
 
 
 def cmd_twin_compare(args) -> int:
-    from lfjc.twin_compare import run_twin_compare, tables_markdown, write_twin_compare
+    from lfjc.studies.twin_compare import run_twin_compare, tables_markdown, write_twin_compare
 
     scenario = _scenario_arg(args.scenario)
     if scenario is not None and (args.twin is not None or args.ablation):
@@ -851,8 +851,8 @@ def cmd_twin_compare(args) -> int:
     write_twin_compare(runs, cfg, out, scenario=scenario, fmt=args.format)
     print(tables_markdown(runs, cfg, scenario=scenario), end="")
     if args.ablation:
-        from lfjc.atomic import write_text_atomic
-        from lfjc.twin_compare import ablation_markdown, run_ablation
+        from lfjc.core.atomic import write_text_atomic
+        from lfjc.studies.twin_compare import ablation_markdown, run_ablation
         text = ablation_markdown(run_ablation(cfg, args.duration), cfg)
         write_text_atomic(out / "twin_ablation.md", text)
         print(text, end="")
@@ -885,7 +885,7 @@ def _count(name, most=None):
 
 
 def cmd_sensitivity(args) -> int:
-    from lfjc.sensitivity import format_table, sensitivities, to_json
+    from lfjc.studies.sensitivity import format_table, sensitivities, to_json
 
     cfg = _load(args)
     if args.duration is not None and args.duration * cfg.sampling.sample_rate < 2:
@@ -916,9 +916,9 @@ def _tune_progress(k: int, cost: float, best: float) -> None:
 
 
 def cmd_tune(args) -> int:
-    from lfjc.config import parse_config
-    from lfjc.atomic import write_text_atomic
-    from lfjc.tune import TuneError, tune
+    from lfjc.core.config import parse_config
+    from lfjc.core.atomic import write_text_atomic
+    from lfjc.studies.tune import TuneError, tune
 
     cfg = _load(args)
     _required(args, "save_config", "--save-config")
@@ -939,7 +939,7 @@ def cmd_tune(args) -> int:
     if args.twin is not None and args.path != "twin":
         raise UsageError("--twin applies only with --sensor twin")
     if args.path == "twin" and args.twin != "none":
-        from lfjc.twin import apply_twin_overlay, default_twin_overlay
+        from lfjc.sim.twin import apply_twin_overlay, default_twin_overlay
         overlay = default_twin_overlay() if args.twin is None else args.twin
         _check_in_file(overlay, "--twin")
         sim_cfg = apply_twin_overlay(cfg, overlay)
@@ -986,9 +986,9 @@ def cmd_tune(args) -> int:
 
 def _tune_margins(args, cfg, out) -> int:
     """``lfjc tune --margins``: the margin line search of docs/tuning.md, section 8."""
-    from lfjc.atomic import write_text_atomic
-    from lfjc.config import parse_config
-    from lfjc.tune import TuneError, margin_line_search
+    from lfjc.core.atomic import write_text_atomic
+    from lfjc.core.config import parse_config
+    from lfjc.studies.tune import TuneError, margin_line_search
     if args.path != "ideal" or args.plant_scenario or args.twin or args.bound or args.rms_limit:
         raise UsageError("--margins takes only --controller, --robust, --seed, --config, --out, --json")
     if args.robust < 0:
@@ -1019,7 +1019,7 @@ def cmd_compare(args) -> int:
     import time
     from pathlib import Path
 
-    from lfjc.compare import run_compare
+    from lfjc.studies.compare import run_compare
 
     cfg = _load(args)
     out = _check_out_dir(args.out, parents=True)
@@ -1038,16 +1038,16 @@ def cmd_compare(args) -> int:
 def cmd_tuned_compare(args) -> int:
     from pathlib import Path
 
-    from lfjc.config import load_config
-    from lfjc.atomic import write_text_atomic
-    from lfjc.tune import tuned_compare, tuned_compare_markdown
+    from lfjc.core.config import load_config
+    from lfjc.core.atomic import write_text_atomic
+    from lfjc.studies.tune import tuned_compare, tuned_compare_markdown
 
     configs = {"lqr": load_config(args.lqr), "gdi": load_config(args.gdi), "agdi": load_config(args.agdi)}
     baseline = _load(args)
     out = _check_out_dir(args.out, parents=True)
     overlay = None
     if args.twin != "none":
-        from lfjc.twin import apply_twin_overlay, default_twin_overlay
+        from lfjc.sim.twin import apply_twin_overlay, default_twin_overlay
         overlay = default_twin_overlay() if args.twin is None else Path(args.twin)
         _check_in_file(overlay, "--twin")
         apply_twin_overlay(baseline, overlay)  # a bad overlay fails here, before any run
@@ -1061,12 +1061,12 @@ def cmd_tuned_compare(args) -> int:
     return 0
 
 
-# ---- lfjc margins: linear analysis of the loop as it runs (lfjc.margins) ----
+# ---- lfjc margins: linear analysis of the loop as it runs (lfjc.studies.margins) ----
 MARGIN_PLOT_SUFFIXES = (".png", ".pdf", ".svg")
 
 
 def _delay_samples(text):
-    from lfjc.margins import MAX_DELAY
+    from lfjc.studies.margins import MAX_DELAY
     v = _nonneg_float("--delay")(text)
     if v > MAX_DELAY:
         raise argparse.ArgumentTypeError(f"--delay must be at most {MAX_DELAY:g} samples, got {text!r}")
@@ -1074,7 +1074,7 @@ def _delay_samples(text):
 
 
 def cmd_margins(args) -> int:
-    from lfjc.margins import analyze, build_loop, format_report, plot_margins
+    from lfjc.studies.margins import analyze, build_loop, format_report, plot_margins
 
     plot = None
     if args.plot:
@@ -1115,8 +1115,8 @@ def _add_margins_parser(sub, controllers) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     from lfjc.derive import CONTROLLERS
-    from lfjc.reference import EXCITATION_KINDS, KINDS
-    from lfjc.sim import SENSORS
+    from lfjc.signals.reference import EXCITATION_KINDS, KINDS
+    from lfjc.sim.simulate import SENSORS
 
     ap = _Parser(prog="lfjc", description="AGDI for the Quanser Linear Flexible Joint Cart")
     ap.add_argument("--version", action="version", version=_version_text(),
@@ -1395,16 +1395,16 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    from lfjc.config import ConfigError
-    from lfjc.harness import HarnessError, Stopped
-    from lfjc.logs import LogError
+    from lfjc.core.config import ConfigError
+    from lfjc.hardware.harness import HarnessError, Stopped
+    from lfjc.io.logs import LogError
 
     _DEPRECATED.clear()
     try:
         args = build_parser().parse_args(argv)
         _check_duration(args)
         if getattr(args, "dpi", None) is not None:
-            from lfjc.plots import figure_settings
+            from lfjc.io.plots import figure_settings
             with figure_settings(dpi=args.dpi):
                 rc = args.func(args)
         else:
@@ -1426,7 +1426,7 @@ def main(argv=None) -> int:
 def console_main() -> int:
     """The ``lfjc`` program. It writes figures to files and never shows them, so matplotlib
     uses Agg (no display needed) unless ``MPLBACKEND`` says otherwise; importing
-    :mod:`lfjc.plots` in a notebook chooses no backend."""
+    :mod:`lfjc.io.plots` in a notebook chooses no backend."""
     import os
     os.environ.setdefault("MPLBACKEND", "Agg")
     return main()

@@ -15,7 +15,7 @@ import dataclasses
 import casadi as ca
 import numpy as np
 
-from lfjc.config import Config, PlantParams, equivalent_mass, load_config  # noqa: F401  (J_eq's one home)
+from lfjc.core.config import Config, PlantParams, equivalent_mass, load_config  # noqa: F401  (J_eq's one home)
 
 STATE_NAMES = ("x_c", "x_jc", "v_c", "v_jc")
 PARAM_NAMES = tuple(f.name for f in dataclasses.fields(PlantParams))

@@ -7,7 +7,7 @@ import os
 
 import pytest
 
-from lfjc.config import DEFAULT_CONFIG, load_config
+from lfjc.core.config import DEFAULT_CONFIG, load_config
 
 
 @pytest.fixture(scope="session")

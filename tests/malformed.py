@@ -7,7 +7,7 @@ the files to create there first: text or bytes, or the markers ``FIFO`` / ``DIR`
 outside ``{d}`` (``/dev/zero``, ``/proc/...``) are used as they are.
 
 Configs are the default config with one value changed; the out-of-range ones are generated
-from the bounds in ``lfjc.config`` (one just below, one just above, for every bounded
+from the bounds in ``lfjc.core.config`` (one just below, one just above, for every bounded
 value), so a bound added there is exercised here without editing this file.
 """
 
@@ -193,8 +193,8 @@ def _toml(v) -> str:
 
 
 def bound_violations():
-    """(section, key, value text, needle) just outside every bound in lfjc.config."""
-    from lfjc.config import SECTIONS
+    """(section, key, value text, needle) just outside every bound in lfjc.core.config."""
+    from lfjc.core.config import SECTIONS
 
     out = []
     for sec, cls in SECTIONS.items():

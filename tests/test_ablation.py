@@ -10,7 +10,7 @@ import sys
 import numpy as np
 import pytest
 
-from lfjc.ablation import ADAPTIVE, bound_share, chattering, fmt, render_report, targets
+from lfjc.studies.ablation import ADAPTIVE, bound_share, chattering, fmt, render_report, targets
 
 
 def test_chattering_total_variation_of_a_sine():

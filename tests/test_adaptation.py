@@ -9,11 +9,11 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from lfjc.config import ConfigError, parse_config
+from lfjc.core.config import ConfigError, parse_config
 from lfjc.derive import build_controller
 from lfjc.derive.agdi import AGDI_PARAMS, MUTATIONS, PLESTAN_PARAMS, TWO_LOOP_PARAMS, build_two_loop
 from lfjc.model import plant_rhs
-from lfjc.reference import reference_samples
+from lfjc.signals.reference import reference_samples
 
 T_FORCE = (3.0, 6.0)  # s: 1 N on the cart from 3 s to 6 s
 DURATION = 10.0  # s
@@ -56,7 +56,7 @@ def plestan_cfg():
     """The Plestan law's band, rate and floor were chosen on the two-loop gains before the
     margin retuning (configs/tuning/defaults_2026-12-13.toml); with the shipped, slower
     gains K_i falls only 17 % in the 4 s after the force (docs/tuning.md, section 8)."""
-    from lfjc.config import PROJECT_ROOT, load_config
+    from lfjc.core.config import PROJECT_ROOT, load_config
     old = load_config(PROJECT_ROOT / "configs" / "tuning" / "defaults_2026-12-13.toml")
     return old.replace("agdi", adaptation="plestan")
 
@@ -201,5 +201,5 @@ def summary(cfg):
 
 
 if __name__ == "__main__":
-    from lfjc.config import load_config
+    from lfjc.core.config import load_config
     print("\n".join(summary(load_config())))

@@ -6,8 +6,8 @@ import pytest
 
 from lfjc.derive import build_controller
 from lfjc.derive.agdi import DIAG_NAMES, derive_two_loop, flat_voltage, scale_bandwidth, with_gains
-from lfjc.metrics import itae
-from lfjc.sim import ClosedLoop
+from lfjc.sim.metrics import itae
+from lfjc.sim.simulate import ClosedLoop
 
 
 def _diag(res):

@@ -15,7 +15,7 @@ import time
 import pytest
 
 from lfjc.cli import main
-from lfjc.config import DEFAULT_CONFIG, MAX_DURATION_S, parse_config
+from lfjc.core.config import DEFAULT_CONFIG, MAX_DURATION_S, parse_config
 
 sys.path.insert(0, os.path.dirname(__file__))
 import malformed  # noqa: E402
@@ -83,8 +83,8 @@ def test_corpus_is_large_and_names_are_unique(cases):
 
 def test_the_undamaged_inputs_are_accepted(tmp_path, capsys):
     """The corpus damages valid inputs: the valid ones must pass, or the corpus proves nothing."""
-    from lfjc.identify import read_log as read_id_log
-    from lfjc.logs import log_metrics, read_log
+    from lfjc.studies.identify import read_log as read_id_log
+    from lfjc.io.logs import log_metrics, read_log
 
     text = DEFAULT_CONFIG.read_text()
     parse_config(text)

@@ -10,7 +10,7 @@ import sys
 import casadi as ca
 import pytest
 
-from lfjc import native
+from lfjc.core import native
 from lfjc.codegen import tree
 
 
@@ -62,7 +62,7 @@ def test_cache_builds_are_byte_identical_across_processes(cache):
     so = native.compile_function(_tiny())
     first = so.read_bytes()
     so.unlink()
-    code = ("import casadi as ca; from lfjc import native; x = ca.SX.sym('x'); "
+    code = ("import casadi as ca; from lfjc.core import native; x = ca.SX.sym('x'); "
             "native.compile_function(ca.Function('lfjc_cache_probe', [x], [2 * x + 1]))")
     subprocess.run([sys.executable, "-c", code], check=True, env={**os.environ, "LFJC_CACHE_DIR": str(cache)})
     assert so.read_bytes() == first

@@ -71,11 +71,11 @@ def test_json_output_is_valid_json_without_nan(tmp_path):
 
 
 @pytest.mark.parametrize("argv,module,func", [
-    (["compare", "--out", "/proc/nope"], "lfjc.compare", "run_compare"),
-    (["analyze", "LOG", "--plot", "OUT/x.xyz"], "lfjc.logs", "read_log"),
-    (["montecarlo", "--out", "OUT/file", "--runs", "2"], "lfjc.montecarlo", "run_montecarlo"),
+    (["compare", "--out", "/proc/nope"], "lfjc.studies.compare", "run_compare"),
+    (["analyze", "LOG", "--plot", "OUT/x.xyz"], "lfjc.io.logs", "read_log"),
+    (["montecarlo", "--out", "OUT/file", "--runs", "2"], "lfjc.studies.montecarlo", "run_montecarlo"),
     (["simulate", "--controller", "lqr", "--reference", "sine", "--out", "OUT/o.csv", "--plot", "OUT"],
-     "lfjc.sim", "ClosedLoop"),
+     "lfjc.sim.simulate", "ClosedLoop"),
 ])
 def test_output_paths_are_checked_before_any_work(tmp_path, capsys, monkeypatch, argv, module, func):
     import importlib

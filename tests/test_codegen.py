@@ -16,7 +16,7 @@ from lfjc.codegen import DEFAULT_OUT, MANIFEST, generate
 from lfjc.codegen import casadi_c
 from lfjc.codegen.casadi_c import c_float, to_single
 from lfjc.codegen.tree import diff_tree, read_tree, write_files, write_tree
-from lfjc.config import PROJECT_ROOT
+from lfjc.core.config import PROJECT_ROOT
 from lfjc.derive import CONTROLLERS
 
 

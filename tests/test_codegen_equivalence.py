@@ -3,7 +3,7 @@
 A fresh generation is compiled with the host compiler under the manifest's warning flags
 (any warning fails), then compared with the CasADi Functions the simulator runs:
 raw entry points through ``casadi.external``, the wrapper API through ctypes, and the whole
-firmware loop (generated controller + generated plant step) against ``lfjc.sim``.
+firmware loop (generated controller + generated plant step) against ``lfjc.sim.simulate``.
 """
 
 from __future__ import annotations
@@ -19,10 +19,10 @@ from lfjc.codegen.build import GeneratedLib, compile_tree, find_cc
 from lfjc.codegen.functions import controller_functions, plant_functions, vfilter_functions_c
 from lfjc.codegen.tree import write_tree
 from lfjc.derive import CONTROLLERS, build_controller
-from lfjc.metrics import itae
+from lfjc.sim.metrics import itae
 from lfjc.model import param_vector, plant_step, plant_step_parametric
 from lfjc.model.sensor import vfilter_functions
-from lfjc.sim import ClosedLoop
+from lfjc.sim.simulate import ClosedLoop
 
 pytestmark = pytest.mark.skipif(find_cc() is None, reason="needs a C compiler")
 
@@ -103,7 +103,7 @@ def _controller_inputs(law, run, rng):
 
 
 def _law_reference(law, cfg, y, r, z, p):
-    """What the simulator computes: the law's step, then the saturation of lfjc.sim."""
+    """What the simulator computes: the law's step, then the saturation of lfjc.sim.simulate."""
     u, zn, d = _eval(law.step, y, r, z, p)
     lim = cfg.limits.voltage_limit
     return np.clip(u[:, 0], -lim, lim), zn, d
@@ -342,8 +342,8 @@ class _Ref(ctypes.Structure):
 
 
 def test_reference_c_is_the_python_reference_bit_for_bit(cfg, built):
-    """generated_c's lfjc_reference against lfjc.reference.reference_samples (the simulators')."""
-    from lfjc.reference import reference_samples
+    """generated_c's lfjc_reference against lfjc.signals.reference.reference_samples (the simulators')."""
+    from lfjc.signals.reference import reference_samples
     lib = built["double"].lib
     fn = lib.lfjc_reference
     fn.argtypes = [ctypes.c_int] + [ctypes.c_double] * 4 + [ctypes.POINTER(_Ref)]

@@ -7,7 +7,7 @@ import sys
 import pytest
 
 from lfjc.cli import main
-from lfjc.compare import BANDWIDTH_SCALES, LQR_R_SCALES, run_compare
+from lfjc.studies.compare import BANDWIDTH_SCALES, LQR_R_SCALES, run_compare
 
 FIGURES = ("fig4_square.png", "fig5_sine.png", "fig6_voltage.png", "fig_tradeoff.png")
 

@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from lfjc.config import ConfigError, parse_config
+from lfjc.core.config import ConfigError, parse_config
 
 
 def _edit(text, section, key, value):
@@ -137,12 +137,12 @@ def test_issue_14_values_are_refused(default_text, section, key, value, needle):
 
 
 def test_the_default_and_rig_overlay_are_inside_every_bound(cfg):
-    from lfjc.twin import apply_twin_overlay, default_twin_overlay
+    from lfjc.sim.twin import apply_twin_overlay, default_twin_overlay
     apply_twin_overlay(cfg, default_twin_overlay())
 
 
 def test_plant_modes_are_the_documented_ones(cfg):
-    from lfjc.config import plant_modes
+    from lfjc.core.config import plant_modes
     lam = plant_modes(cfg.plant)
     # coupled mode sqrt(K_s (1/J_eq + 1/m_jc)) = 37.7 rad/s undamped (plant-and-hardware.md)
     assert max(abs(lam)) == pytest.approx(37.1, abs=0.2)
@@ -178,7 +178,7 @@ def test_rk4_substeps_must_resolve_the_fastest_mode(default_text):
 
 
 def test_run_budgets_are_checked_before_a_run(cfg):
-    from lfjc.config import MAX_SAMPLES, check_run, run_budget_problem
+    from lfjc.core.config import MAX_SAMPLES, check_run, run_budget_problem
     assert run_budget_problem(1000.0, 4, 3600.0) is None
     assert "samples" in run_budget_problem(10000.0, 4, 3600.0)
     assert "plant steps" in run_budget_problem(1000.0, 64, 3000.0)
@@ -213,7 +213,7 @@ def test_replace_runs_the_choice_and_type_checks_and_hashes_again(cfg):
 
 def test_special_files_are_refused_as_configs(tmp_path):
     import os
-    from lfjc.config import load_config
+    from lfjc.core.config import load_config
     fifo = tmp_path / "fifo.toml"
     os.mkfifo(fifo)
     for p, needle in ((fifo, "not a regular file"), ("/dev/zero", "not a regular file"),
@@ -223,7 +223,7 @@ def test_special_files_are_refused_as_configs(tmp_path):
 
 
 def test_derived_gains_are_stored_rounded_so_computing_them_would_change_numbers(cfg):
-    """c2 = c1^2/4 and c4 = c3^2/4 (lfjc/agdi_tuning.py) hold only to the 5 digits the
+    """c2 = c1^2/4 and c4 = c3^2/4 (lfjc/studies/agdi_tuning.py) hold only to the 5 digits the
     config stores; computing them instead would change every GDI/AGDI number."""
     t = cfg.two_loop
     assert t.c2 == pytest.approx(t.c1**2 / 4, rel=1e-4) and t.c2 != t.c1**2 / 4

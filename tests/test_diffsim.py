@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 
 from lfjc.derive import build_controller
-from lfjc.diffsim import DiffSim, PERF_OUTPUTS, spectral_radius
-from lfjc.metrics import compute_metrics
+from lfjc.sim.diffsim import DiffSim, PERF_OUTPUTS, spectral_radius
+from lfjc.sim.metrics import compute_metrics
 from lfjc.model import PARAM_NAMES
-from lfjc.sim import ClosedLoop
+from lfjc.sim.simulate import ClosedLoop
 
 SHORT = 0.6  # s: short horizons keep the suite fast; the structure is the same at 10 s
 
@@ -96,7 +96,7 @@ def test_unstable_gains_show_spectral_radius_above_one(cfg, lqr_law, lqr_vm):
 
 def test_lqr_gain_expression_equals_scipy_riccati(cfg):
     from lfjc.derive.lqr import lqr_gain
-    from lfjc.tune import lqr_gain_expr
+    from lfjc.studies.tune import lqr_gain_expr
     # design "delay": the augmented plant has a zero row (u_prev+ = u), and the doubling's 30
     # iterations end 2e-7 (relative) from scipy's solution at the most aggressive budgets
     for design, rtol in (("state", 1e-9), ("delay", 1e-6)):
@@ -110,13 +110,13 @@ def test_lqr_gain_expression_equals_scipy_riccati(cfg):
 
 @pytest.fixture(scope="module")
 def rig_cfg(cfg):
-    from lfjc.twin import apply_twin_overlay, default_twin_overlay
+    from lfjc.sim.twin import apply_twin_overlay, default_twin_overlay
     return apply_twin_overlay(cfg, default_twin_overlay())
 
 
 def test_twin_path_equals_twin_loop_with_quantization_as_noise(rig_cfg):
-    from lfjc.diffsim import twin_noise, twin_tuning_config
-    from lfjc.twin import TwinLoop
+    from lfjc.sim.diffsim import twin_noise, twin_tuning_config
+    from lfjc.sim.twin import TwinLoop
     law = build_controller("lqr", rig_cfg)
     ds = DiffSim(rig_cfg, law, SHORT, backend="vm", path="twin")
     tcfg = twin_tuning_config(rig_cfg)

@@ -7,9 +7,9 @@ import pytest
 
 matplotlib.use("Agg")
 
-import lfjc.plots as plots  # noqa: E402
+import lfjc.io.plots as plots  # noqa: E402
 from lfjc.derive import build_controller  # noqa: E402
-from lfjc.sim import ClosedLoop  # noqa: E402
+from lfjc.sim.simulate import ClosedLoop  # noqa: E402
 
 
 @pytest.fixture
@@ -36,8 +36,8 @@ def _texts(fig):
 
 
 def test_agdi_run_figure_has_adaptive_terms_and_disturbance(cfg, captured):
-    from lfjc.scenario import load_scenario
-    from lfjc.twin import TwinLoop
+    from lfjc.sim.scenario import load_scenario
+    from lfjc.sim.twin import TwinLoop
     sc = load_scenario("cart_force_step")
     res = TwinLoop(cfg, build_controller("agdi", cfg), scenario=sc).run("square", 4.0)
     plots.plot_run(res, "x.png", disturbance=sc.disturbance_samples(res.t), reference="square")
@@ -54,7 +54,7 @@ def test_agdi_run_figure_has_adaptive_terms_and_disturbance(cfg, captured):
 
 
 def test_compare_figures_units_titles_and_styles(cfg, captured, tmp_path):
-    from lfjc.compare import _time_figures
+    from lfjc.studies.compare import _time_figures
     runs = {(n, sc): ClosedLoop(cfg, build_controller(n, cfg), "ideal").run(sc, 6.0)
             for n in ("lqr", "gdi", "agdi") for sc in ("square", "sine")}
     _time_figures(runs, tmp_path, "rig", "pdf")

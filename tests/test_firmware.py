@@ -9,11 +9,11 @@ import sys
 import numpy as np
 import pytest
 
-from lfjc import harness
+from lfjc.hardware import harness
 from lfjc.derive import CONTROLLERS, build_controller
-from lfjc.logs import log_metrics, read_log
-from lfjc.metrics import compute_metrics
-from lfjc.sim import ClosedLoop
+from lfjc.io.logs import log_metrics, read_log
+from lfjc.sim.metrics import compute_metrics
+from lfjc.sim.simulate import ClosedLoop
 
 pytestmark = pytest.mark.skipif(shutil.which("cmake") is None or shutil.which("gcc") is None,
                                 reason="firmware tests need cmake and gcc: apt-get install cmake gcc")
@@ -59,7 +59,7 @@ def test_fast_ideal_run_matches_python_simulation(cfg, fw_build, tmp_path, ctrl)
     side = json.loads((tmp_path / f"{log.name}.json").read_text()) if (tmp_path / f"{log.name}.json").exists() \
         else json.loads(log.with_suffix(".json").read_text())
     assert side["last_voltage"] == 0.0 and side["exit_reason"]
-    # the schema's columns with their units, in CSV order (lfjc.log_schema)
+    # the schema's columns with their units, in CSV order (lfjc.core.log_schema)
     assert [c["name"] for c in side["columns"]] == list(cols)
     assert {c["name"]: c["unit"] for c in side["columns"]}["y_v_c"] == "m/s"
 

@@ -10,12 +10,12 @@ import sys
 import numpy as np
 import pytest
 
-from lfjc import harness
+from lfjc.hardware import harness
 from lfjc.derive import build_controller
-from lfjc.logs import read_log
-from lfjc.metrics import compute_metrics
-from lfjc.scenario import SCENARIO_DIR, load_scenario, parse_scenario
-from lfjc.twin import TwinLoop
+from lfjc.io.logs import read_log
+from lfjc.sim.metrics import compute_metrics
+from lfjc.sim.scenario import SCENARIO_DIR, load_scenario, parse_scenario
+from lfjc.sim.twin import TwinLoop
 
 pytestmark = pytest.mark.skipif(shutil.which("cmake") is None or shutil.which("gcc") is None,
                                 reason="firmware tests need cmake and gcc")
@@ -151,7 +151,7 @@ def test_lfjc_run_scenario_agrees_with_lfjc_simulate_scenario(tmp_path):
     assert p.returncode == 0, p.stderr
     sim_metrics = json.loads(p.stdout)
     run, sim = read_log(tmp_path / "run.csv"), read_log(tmp_path / "sim.csv")
-    # both logs hold 9 significant digits (lfjc.log_schema): |x| < 0.3 m, so within 1.5e-9 m
+    # both logs hold 9 significant digits (lfjc.core.log_schema): |x| < 0.3 m, so within 1.5e-9 m
     for k in ("x_c", "x_jc"):
         assert np.abs(run[f"y_{k}"] - sim[k]).max() <= 1.5e-9
     m = compute_metrics(run["t"], run["r"], run["y_x_c"], run["y_x_jc"], run["u"], square=True)

@@ -9,8 +9,8 @@ import subprocess
 import numpy as np
 import pytest
 
-from lfjc import harness
-from lfjc.logs import read_log
+from lfjc.hardware import harness
+from lfjc.io.logs import read_log
 
 pytestmark = pytest.mark.skipif(shutil.which("cmake") is None or shutil.which("gcc") is None,
                                 reason="firmware tests need cmake and gcc")

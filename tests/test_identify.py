@@ -4,12 +4,12 @@ the reported uncertainty covers the error with noise, bad logs get a one-line er
 import pytest
 
 from lfjc.cli import main
-from lfjc.config import load_config
+from lfjc.core.config import load_config
 from lfjc.derive.lqr import build_lqr
-from lfjc.identify import FIT_PARAMS, identify, read_log
-from lfjc.logs import LogError
-from lfjc.sim import write_csv
-from lfjc.twin import TwinLoop
+from lfjc.studies.identify import FIT_PARAMS, identify, read_log
+from lfjc.io.logs import LogError
+from lfjc.sim.simulate import write_csv
+from lfjc.sim.twin import TwinLoop
 
 TRUE_FACTORS = {"K_s": 1.15, "m_jc": 0.9, "B_eq": 1.1, "B_eqjc": 1.4}
 
@@ -128,8 +128,8 @@ def test_a_log_at_another_sample_period_than_the_config_is_refused(cfg, tmp_path
 
 @pytest.mark.parametrize("out", ["", "/proc/lfjc-x.toml", "DIR", "x.csv"])
 def test_the_output_path_is_checked_before_the_fit(clean_log, tmp_path, capsys, monkeypatch, out):
-    import lfjc.identify
-    monkeypatch.setattr(lfjc.identify, "identify", lambda *a, **k: pytest.fail("the fit ran"))
+    import lfjc.studies.identify
+    monkeypatch.setattr(lfjc.studies.identify, "identify", lambda *a, **k: pytest.fail("the fit ran"))
     path, _ = clean_log
     (tmp_path / "DIR").mkdir()
     target = str(tmp_path / out) if out in ("DIR", "x.csv") else out

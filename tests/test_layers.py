@@ -15,16 +15,16 @@ PACKAGE_DIRS = {"lfjc": "lfjc", "lfjc.model": "model", "lfjc.derive": "derive", 
 
 # Layer of each module, lowest first. Prefix entries ("lfjc.model.*") cover a package.
 LAYERS = [
-    ("base", ["lfjc", "lfjc.project", "lfjc.atomic", "lfjc.native", "lfjc.config", "lfjc.log_schema"]),
-    ("model", ["lfjc.model", "lfjc.model.*", "lfjc.excitation", "lfjc.reference"]),
+    ("base", ["lfjc", "lfjc.core.project", "lfjc.core.atomic", "lfjc.core.native", "lfjc.core.config", "lfjc.core.log_schema"]),
+    ("model", ["lfjc.model", "lfjc.model.*", "lfjc.signals.excitation", "lfjc.signals.reference"]),
     ("laws", ["lfjc.derive", "lfjc.derive.*"]),
-    ("simulation", ["lfjc.metrics", "lfjc.scenario", "lfjc.loop",
-                    "lfjc.sim", "lfjc.sim_reference", "lfjc.twin", "lfjc.diffsim"]),
+    ("simulation", ["lfjc.sim.metrics", "lfjc.sim.scenario", "lfjc.sim.loop",
+                    "lfjc.sim.simulate", "lfjc.sim.sim_reference", "lfjc.sim.twin", "lfjc.sim.diffsim"]),
     ("codegen", ["lfjc.codegen", "lfjc.codegen.*"]),
-    ("io", ["lfjc.logs", "lfjc.plots", "lfjc.harness", "lfjc.board", "lfjc.rig"]),
-    ("studies", ["lfjc.compare", "lfjc.twin_compare", "lfjc.montecarlo", "lfjc.tune", "lfjc.sensitivity",
-                 "lfjc.identify", "lfjc.margins", "lfjc.paper_conditions", "lfjc.ablation", "lfjc.agdi_tuning", "lfjc.pil",
-                 "lfjc.demo"]),
+    ("io", ["lfjc.io.logs", "lfjc.io.plots", "lfjc.hardware.harness", "lfjc.hardware.board", "lfjc.hardware.rig"]),
+    ("studies", ["lfjc.studies.compare", "lfjc.studies.twin_compare", "lfjc.studies.montecarlo", "lfjc.studies.tune", "lfjc.studies.sensitivity",
+                 "lfjc.studies.identify", "lfjc.studies.margins", "lfjc.studies.paper_conditions", "lfjc.studies.ablation", "lfjc.studies.agdi_tuning", "lfjc.studies.pil",
+                 "lfjc.studies.demo"]),
     ("cli", ["lfjc.cli"]),
 ]
 # Siblings that must not see each other: generated C comes from the laws, not the simulator.
@@ -113,5 +113,5 @@ def test_no_import_cycle():
 def test_the_checker_sees_a_violation(tmp_path):
     """The walker finds imports inside functions too (the lazy ones)."""
     f = tmp_path / "m.py"
-    f.write_text("def f():\n    from lfjc.sim import ClosedLoop\n    import lfjc.cli\n")
-    assert imports(f, {"lfjc.sim", "lfjc.cli"}) == {"lfjc.sim", "lfjc.cli"}
+    f.write_text("def f():\n    from lfjc.sim.simulate import ClosedLoop\n    import lfjc.cli\n")
+    assert imports(f, {"lfjc.sim.simulate", "lfjc.cli"}) == {"lfjc.sim.simulate", "lfjc.cli"}

@@ -10,12 +10,12 @@ import sys
 import numpy as np
 import pytest
 
-from lfjc import harness
+from lfjc.hardware import harness
 from lfjc.codegen import generate
 from lfjc.codegen.tree import write_tree
-from lfjc.config import load_config
+from lfjc.core.config import load_config
 from lfjc.derive import build_controller
-from lfjc.logs import read_log
+from lfjc.io.logs import read_log
 
 pytestmark = pytest.mark.skipif(shutil.which("cmake") is None or shutil.which("gcc") is None,
                                 reason="firmware tests need cmake and gcc")

@@ -6,12 +6,12 @@ import sys
 
 import numpy as np
 
-from lfjc.log_schema import HARNESS_TIMING
+from lfjc.core.log_schema import HARNESS_TIMING
 import pytest
 import scipy.io as sio
 
 from lfjc.cli import main
-from lfjc.logs import LogError, load_log, parse_columns, read_log
+from lfjc.io.logs import LogError, load_log, parse_columns, read_log
 
 
 def lfjc(*args):
@@ -42,7 +42,7 @@ KEYS = ("itae_xc", "itae_xjc", "iae_xc", "peak_u", "rms_u", "overshoot_xc_pct", 
 def test_mat_round_trip_equals_the_csv_path(runs):
     (csv, sim_csv), (mat, sim_mat) = runs["csv"], runs["mat"]
     a_csv, a_mat = _analyze(str(csv)), _analyze(str(mat))
-    for k in KEYS:  # the CSV holds 9 significant digits (lfjc.log_schema), the .mat full doubles
+    for k in KEYS:  # the CSV holds 9 significant digits (lfjc.core.log_schema), the .mat full doubles
         assert (a_mat[k] is None) == (a_csv[k] is None), k
         if sim_csv[k] is None:  # a step figure that did not settle within the run: null in JSON
             assert a_csv[k] is None, k
@@ -138,10 +138,10 @@ def test_mat_refusals(tmp_path, capsys):
 
 
 def test_mat_size_cap(tmp_path, monkeypatch, capsys):
-    import lfjc.logs
+    import lfjc.io.logs
     f = tmp_path / "big.mat"
     sio.savemat(f, {"t": np.arange(1000) * 1e-3})
-    monkeypatch.setattr(lfjc.logs, "MAX_MAT_BYTES", 100)
+    monkeypatch.setattr(lfjc.io.logs, "MAX_MAT_BYTES", 100)
     assert main(["analyze", str(f)]) == 2
     assert "MiB read for a .mat log" in capsys.readouterr().err
 
@@ -167,7 +167,7 @@ def test_identify_reads_mat_and_validates_with_a_figure(tmp_path):
 @pytest.mark.skipif(__import__("shutil").which("cmake") is None or __import__("shutil").which("gcc") is None,
                     reason="needs cmake and gcc to build the harness")
 def test_lfjc_run_writes_mat_equal_to_its_csv(tmp_path):
-    from lfjc import harness
+    from lfjc.hardware import harness
     harness.build()
     run = ["run", "--daq", "sim", "--controller", "gdi", "--reference", "square", "--duration", "1", "--fast"]
     for name in ("r.csv", "r.mat"):
@@ -185,7 +185,7 @@ def test_lfjc_run_writes_mat_equal_to_its_csv(tmp_path):
 
 
 def test_lfjc_pil_writes_mat_equal_to_its_csv(tmp_path):
-    from lfjc import pil
+    from lfjc.studies import pil
     if pil.missing_tools():
         pytest.skip(pil.missing_tools())
     run = ["pil", "--controller", "lqr", "--reference", "square", "--duration", "0.3"]

@@ -1,4 +1,4 @@
-"""One log schema: the simulator's and the harness's logs use lfjc.log_schema's names, units
+"""One log schema: the simulator's and the harness's logs use lfjc.core.log_schema's names, units
 and formats; the generated C header is emitted from the same definition; pre-schema harness
 logs still read."""
 
@@ -8,11 +8,11 @@ import re
 import numpy as np
 import pytest
 
-from lfjc import log_schema
+from lfjc.core import log_schema
 from lfjc.derive import build_controller
-from lfjc.logs import log_metrics, read_log
-from lfjc.project import GENERATED_DIR
-from lfjc.sim import ClosedLoop, write_csv
+from lfjc.io.logs import log_metrics, read_log
+from lfjc.core.project import GENERATED_DIR
+from lfjc.sim.simulate import ClosedLoop, write_csv
 
 
 @pytest.fixture(scope="module")
@@ -80,7 +80,7 @@ def test_harness_layout_reads_and_metrics_use_measured_positions(tmp_path):
                  + "".join(f"{k * 1e-3},0.01,0,0.002,0,0,1,nan\n" for k in range(100)))
     cols = read_log(f)
     assert log_schema.positions(cols) == ("y_x_c", "y_x_jc")
-    from lfjc.metrics import compute_metrics
+    from lfjc.sim.metrics import compute_metrics
     ref = compute_metrics(cols["t"], cols["r"], cols["y_x_c"], cols["y_x_jc"], cols["u"], square=False)
     assert log_metrics(cols, square=False)["itae_xjc"] == ref["itae_xjc"] > 0
 

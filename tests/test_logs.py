@@ -7,7 +7,7 @@ import sys
 import numpy as np
 import pytest
 
-from lfjc.logs import LogError, log_metrics, read_log
+from lfjc.io.logs import LogError, log_metrics, read_log
 
 
 def lfjc(*args):
@@ -31,7 +31,7 @@ def test_analyze_reproduces_simulate_metrics(square_log, tmp_path):
     assert p.returncode == 0, p.stderr
     m = json.loads(p.stdout)
     for k in ("itae_xc", "itae_xjc", "peak_u", "rms_u", "overshoot_xc_pct", "settling_xjc_s"):
-        # the log holds 9 significant digits (lfjc.log_schema): each value within 5e-9, and
+        # the log holds 9 significant digits (lfjc.core.log_schema): each value within 5e-9, and
         # the overshoot, a difference of positions, within about 1e-8
         assert m[k] == pytest.approx(sim[k], rel=1e-7), k
     assert png.exists()
@@ -133,7 +133,7 @@ def test_reading_streams_in_bounded_memory(tmp_path):
             fh.write(f"{k * 1e-3!r},{row}\n")
     size = f.stat().st_size
     code = ("import resource, sys\n"
-            "from lfjc.logs import read_log\n"
+            "from lfjc.io.logs import read_log\n"
             "r0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss\n"
             "cols = read_log(sys.argv[1])\n"
             "r1 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss\n"

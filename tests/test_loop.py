@@ -1,4 +1,4 @@
-"""The one closed-loop sample (lfjc.loop): the simulator and the twin paths reproduce the
+"""The one closed-loop sample (lfjc.sim.loop): the simulator and the twin paths reproduce the
 logs written by the separate sample functions they replace (tests/data/loop_golden.npz,
 written by tests/data/make_loop_golden.py before the consolidation), fractional delays
 split the held command exactly, disturbances enter as generalized forces."""
@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from lfjc.derive import build_controller
-from lfjc.sim import ClosedLoop
-from lfjc.twin import TwinLoop, apply_twin_overlay, default_twin_overlay
+from lfjc.sim.simulate import ClosedLoop
+from lfjc.sim.twin import TwinLoop, apply_twin_overlay, default_twin_overlay
 
 GOLDEN = Path(__file__).parent / "data" / "loop_golden.npz"
 D = 1.5
@@ -19,7 +19,7 @@ D = 1.5
 @pytest.fixture(scope="module")
 def cfg():
     """The config the golden logs were written with (the defaults of 2026-12-13)."""
-    from lfjc.config import PROJECT_ROOT, load_config
+    from lfjc.core.config import PROJECT_ROOT, load_config
     return load_config(PROJECT_ROOT / "configs" / "tuning" / "defaults_2026-12-13.toml")
 
 

@@ -60,9 +60,9 @@ def test_integral_action_removes_the_offset_that_lqr_keeps(cfg):
 def test_design_delay_is_what_keeps_the_delayed_twin_loop_stable():
     """On the previous defaults' [lqr] budgets (configs/tuning/defaults_2026-12-13.toml; the
     shipped ones are slow enough that the loop holds either way)."""
-    from lfjc.config import PROJECT_ROOT, load_config
-    from lfjc.diffsim import spectral_radius
-    from lfjc.twin import apply_twin_overlay, default_twin_overlay
+    from lfjc.core.config import PROJECT_ROOT, load_config
+    from lfjc.sim.diffsim import spectral_radius
+    from lfjc.sim.twin import apply_twin_overlay, default_twin_overlay
     cfg = load_config(PROJECT_ROOT / "configs" / "tuning" / "defaults_2026-12-13.toml")
     rho = {}
     for d in (0, 1):

@@ -1,4 +1,4 @@
-"""Linear analysis of the loop (lfjc.margins): the blocks against independent formulas, the
+"""Linear analysis of the loop (lfjc.studies.margins): the blocks against independent formulas, the
 margins against python-control, the closed-loop poles against the Jacobian of one simulated
 sample, and the margins against nonlinear simulation and the rig-like twin."""
 
@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from lfjc import margins as M
+from lfjc.studies import margins as M
 from lfjc.cli import main
-from lfjc.config import load_config
+from lfjc.core.config import load_config
 from lfjc.derive import build_controller
 from lfjc.model import linearize
 from lfjc.model.sensor import filter_matrices
@@ -219,10 +219,10 @@ def test_delay_margin_predicts_the_simulated_oscillation(cfg, laws):
 
 
 def test_twin_with_one_sample_delay_oscillates_exactly_when_the_margin_says(cfg):
-    """The rig-like twin (lfjc.twin, one-sample computation delay, filtered velocities; no
+    """The rig-like twin (lfjc.sim.twin, one-sample computation delay, filtered velocities; no
     noise, friction or quantization): the default LQR has less than one sample of delay margin
     with rig sensing and ends in a limit cycle; a softer LQR with more than one holds."""
-    from lfjc.twin import TwinLoop
+    from lfjc.sim.twin import TwinLoop
     n = 3000
     seen = {}
     for pb in (cfg.lqr.position_budget, 0.01):
@@ -311,9 +311,9 @@ def shipped():
 
 def test_shipped_defaults_meet_the_margin_targets_in_the_rig_loop(shipped):
     """Every shipped controller, rig sensing, one sample of computation delay: the four
-    targets of lfjc.margins on the nominal plant; LQR, GDI and AGDI also on 8 plants of the
+    targets of lfjc.studies.margins on the nominal plant; LQR, GDI and AGDI also on 8 plants of the
     +-20 % box (the LQI misses the modulus margin there by 0.003: docs/tuning.md, section 8)."""
-    from lfjc.tune import plant_configs, worst_margins
+    from lfjc.studies.tune import plant_configs, worst_margins
     plants = plant_configs(shipped, 8, 0)
     for name in ("lqr", "gdi", "agdi", "lqi"):
         m = M.analyze(shipped, name, "rig", 1, exact_delay=False)
@@ -367,7 +367,7 @@ def test_shipped_defaults_hold_on_the_twin_where_the_old_ones_limit_cycle(cfg, s
     """The rig-like twin with its one-sample delay and filtered velocities (no noise, friction
     or quantization), from 1 um off rest: every shipped controller decays, every previous
     default ends at the voltage limit."""
-    from lfjc.twin import TwinLoop
+    from lfjc.sim.twin import TwinLoop
     n = 3000
     for name in ("lqr", "gdi", "agdi"):
         for c, decays in ((shipped, True), (cfg, False)):

@@ -9,10 +9,10 @@ import pytest
 
 from lfjc.cli import main
 from lfjc.derive.lqr import build_lqr
-from lfjc.metrics import itae
+from lfjc.sim.metrics import itae
 from lfjc.model import PARAM_NAMES
-from lfjc.montecarlo import Progress, plant_thetas, run_montecarlo, sample_factors
-from lfjc.twin import MISMATCH_PARAMS, TwinLoop, default_twin_overlay, twin_theta
+from lfjc.studies.montecarlo import Progress, plant_thetas, run_montecarlo, sample_factors
+from lfjc.sim.twin import MISMATCH_PARAMS, TwinLoop, default_twin_overlay, twin_theta
 
 
 def test_factors_are_uniform_within_the_spread_and_seeded():
@@ -54,7 +54,7 @@ def test_results_do_not_depend_on_jobs_or_batch_and_match_single_runs(cfg):
 
 
 def _refs(cfg, n):
-    from lfjc.reference import reference_samples
+    from lfjc.signals.reference import reference_samples
     rc = cfg.reference
     return reference_samples("sine", np.arange(n) * cfg.sampling.T_s, rc.frequency, rc.amplitude, rc.offset)
 

@@ -125,7 +125,7 @@ def test_guard_leaves_every_finite_result_bit_identical(cfg, name, tmp_path):
     from lfjc.codegen.casadi_c import casadi_sources
     from lfjc.codegen.functions import controller_functions
     from lfjc.derive import build_controller
-    from lfjc.sim import ClosedLoop
+    from lfjc.sim.simulate import ClosedLoop
     from test_codegen_equivalence import _controller_inputs, _eval
 
     cc = find_cc()

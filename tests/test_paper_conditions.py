@@ -8,8 +8,8 @@ import json
 import pytest
 
 from lfjc import cli
-from lfjc.compare import deflection_itae
-from lfjc.paper_conditions import CELLS
+from lfjc.studies.compare import deflection_itae
+from lfjc.studies.paper_conditions import CELLS
 
 
 @pytest.fixture(scope="module")
@@ -40,7 +40,7 @@ def test_counts_follow_from_the_cells(study):
 def test_pareto_bound_and_points(study, cfg):
     out, res = study
     from lfjc.derive import build_controller
-    from lfjc.sim import ClosedLoop
+    from lfjc.sim.simulate import ClosedLoop
     base = ClosedLoop(cfg, build_controller("lqr", cfg), "ideal").run("sine", 10.0)
     assert res["pareto"]["sine"]["deflection_bound"] == pytest.approx(deflection_itae(cfg, base), rel=1e-12)
     for sc in ("square", "sine"):

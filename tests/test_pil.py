@@ -13,13 +13,13 @@ import os
 import numpy as np
 import pytest
 
-from lfjc import pil
+from lfjc.studies import pil
 from lfjc.codegen import generate
 from lfjc.codegen.tree import write_tree
 from lfjc.derive import CONTROLLERS, build_controller
-from lfjc.logs import read_log
-from lfjc.metrics import compute_metrics
-from lfjc.sim import ClosedLoop
+from lfjc.io.logs import read_log
+from lfjc.sim.metrics import compute_metrics
+from lfjc.sim.simulate import ClosedLoop
 
 _why = pil.missing_tools()
 if _why:  # one line naming the packages; in CI (CI=true) a skip fails the run
@@ -64,7 +64,7 @@ def test_double_pil_trajectory_equals_host_simulation(cfg, pil_run, controller, 
     host = ClosedLoop(cfg, build_controller(controller, cfg), "ideal").run_refs(res.sim.ref)
     for name, a, b in (("x", res.sim.x, host.x), ("u", res.sim.u, host.u), ("diag", res.sim.diag, host.diag)):
         err = float(np.abs(a - b).max())
-        assert err <= LOOP_TOL, f"{controller}/{reference}: PIL {name} differs from lfjc.sim by {err:.3g} > {LOOP_TOL}"
+        assert err <= LOOP_TOL, f"{controller}/{reference}: PIL {name} differs from lfjc.sim.simulate by {err:.3g} > {LOOP_TOL}"
 
 
 @pytest.mark.parametrize("reference", ["square", "sine"])

@@ -1,4 +1,4 @@
-"""Where lfjc reads and writes (lfjc.project), ``lfjc init``, ``lfjc --version`` and the plotting
+"""Where lfjc reads and writes (lfjc.core.project), ``lfjc init``, ``lfjc --version`` and the plotting
 backend. The installed wheel itself is tests/test_wheel.py."""
 
 from __future__ import annotations
@@ -12,7 +12,8 @@ import casadi
 import pytest
 
 import lfjc
-from lfjc import cli, project
+from lfjc import cli
+from lfjc.core import project
 
 CHECKOUT = Path(__file__).resolve().parent.parent
 
@@ -57,7 +58,7 @@ def test_packaged_data_are_the_project_folders():
 
 
 def test_outside_a_project_reads_the_packaged_files_and_writes_under_the_working_directory(tmp_path):
-    code = ("from lfjc import project as p; print(p.PROJECT_DIR); print(p.BUILD_ROOT); print(p.CODEGEN_OUT); "
+    code = ("from lfjc.core import project as p; print(p.PROJECT_DIR); print(p.BUILD_ROOT); print(p.CODEGEN_OUT); "
             "print(p.DEFAULT_CONFIG.read_bytes() == p.packaged('configs').joinpath('lfjc_default.toml').read_bytes())")
     out = _run(["-c", code], cwd=tmp_path).stdout.split()
     assert out == ["None", str(tmp_path.resolve() / "build"), "None", "True"]
@@ -146,7 +147,7 @@ def test_version_names_the_package_and_casadi(capsys):
 
 
 def test_importing_plots_keeps_the_backend_a_notebook_chose(tmp_path):
-    code = "import matplotlib; matplotlib.use('svg'); import lfjc.plots; print(matplotlib.get_backend())"
+    code = "import matplotlib; matplotlib.use('svg'); import lfjc.io.plots; print(matplotlib.get_backend())"
     env = {k: v for k, v in os.environ.items() if k != "MPLBACKEND"}
     p = _run(["-c", code], cwd=tmp_path, env=env)
     assert p.stdout.strip() == "svg", p.stderr

@@ -5,8 +5,8 @@ import re
 
 import pytest
 
-from lfjc.compare import run_compare
-from lfjc.config import PROJECT_ROOT
+from lfjc.studies.compare import run_compare
+from lfjc.core.config import PROJECT_ROOT
 
 
 def _readme_row(label):

@@ -8,9 +8,9 @@ import subprocess
 
 import pytest
 
-from lfjc import harness, rig
+from lfjc.hardware import harness, rig
 from lfjc.cli import main
-from lfjc.config import ConfigError, load_config, parse_config
+from lfjc.core.config import ConfigError, load_config, parse_config
 
 needs_build = pytest.mark.skipif(shutil.which("cmake") is None or shutil.which("gcc") is None,
                                  reason="needs cmake and gcc")

@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 
 from lfjc.cli import main
-from lfjc.config import ConfigError
+from lfjc.core.config import ConfigError
 from lfjc.derive import build_controller
-from lfjc.loop import LoopOptions, loop_sample, plant_parameters
+from lfjc.sim.loop import LoopOptions, loop_sample, plant_parameters
 from lfjc.model import param_vector, plant_step_parametric
-from lfjc.scenario import SCENARIO_DIR, Scenario, load_scenario, parse_scenario
-from lfjc.sim import ClosedLoop
-from lfjc.twin import TwinLoop, apply_twin_overlay, default_twin_overlay
+from lfjc.sim.scenario import SCENARIO_DIR, Scenario, load_scenario, parse_scenario
+from lfjc.sim.simulate import ClosedLoop
+from lfjc.sim.twin import TwinLoop, apply_twin_overlay, default_twin_overlay
 
 GOOD = '[scenario]\nname = "x"\n'
 
@@ -94,7 +94,7 @@ def test_nominal_scenario_is_the_ideal_simulator(cfg, lqr):
 
 
 def test_delay_one_equals_the_twin_computation_delay(golden_twindelay):
-    from lfjc.config import PROJECT_ROOT, load_config
+    from lfjc.core.config import PROJECT_ROOT, load_config
     cfg = load_config(PROJECT_ROOT / "configs" / "tuning" / "defaults_2026-12-13.toml")  # the golden logs' config
     for name, ref in golden_twindelay.items():
         law = build_controller(name, cfg)
@@ -236,7 +236,7 @@ def test_twin_compare_and_montecarlo_take_a_scenario(tmp_path, cfg):
     assert ma["scenario"]["name"] == "rig"
     assert ma["metrics"] == mb["metrics"]  # the same runs, to the last digit
     assert json.loads((a / "twin_lqr_sine.csv.json").read_text())["scenario"]["name"] == "rig"
-    from lfjc.montecarlo import plant_thetas, run_montecarlo, sample_factors
+    from lfjc.studies.montecarlo import plant_thetas, run_montecarlo, sample_factors
     tcfg = apply_twin_overlay(cfg, default_twin_overlay())
     fac = sample_factors(5, 0.2, 0)
     assert np.array_equal(plant_thetas(cfg, fac, load_scenario(rig)), plant_thetas(tcfg, fac))
@@ -247,7 +247,7 @@ def test_twin_compare_and_montecarlo_take_a_scenario(tmp_path, cfg):
 
 
 def test_differentiable_twin_takes_a_scenario(cfg, lqr):
-    from lfjc.diffsim import DiffSim
+    from lfjc.sim.diffsim import DiffSim
     rig = load_scenario(SCENARIO_DIR / "rig.toml")
     tcfg = apply_twin_overlay(cfg, default_twin_overlay())
     a = DiffSim(cfg, lqr, 0.3, "vm", "twin", rig).evaluate("square")

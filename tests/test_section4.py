@@ -30,8 +30,8 @@ import pytest
 
 from lfjc.derive.agdi import MUTATIONS, build_two_loop, derive_two_loop, with_gains
 from lfjc.model import PARAM_NAMES, param_vector
-from lfjc.reference import reference_samples
-from lfjc.sim import ClosedLoop
+from lfjc.signals.reference import reference_samples
+from lfjc.sim.simulate import ClosedLoop
 
 DURATION = 120.0  # s
 SECTION4_GAINS = dict(w=0.0, c3=30.0, c4=225.0, eta_o=2.0, eta_i=2.0, k1=1.0, k2=100.0, k3=1.0, k4=100.0,
@@ -356,7 +356,7 @@ def test_quadratic_deviation_practical_band_shrinks_with_nu(quadratic):
 
 
 if __name__ == "__main__":
-    from lfjc.config import load_config
+    from lfjc.core.config import load_config
     for m in ((),) + tuple((m,) for m in MUTATIONS):
         s4 = Section4(load_config(), m)
         _, d, _ = s4.run()

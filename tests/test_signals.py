@@ -19,8 +19,8 @@ from pathlib import Path
 
 import pytest
 
-from lfjc import harness
-from lfjc.logs import read_log
+from lfjc.hardware import harness
+from lfjc.io.logs import read_log
 
 pytestmark = pytest.mark.skipif(shutil.which("cmake") is None or shutil.which("gcc") is None,
                                 reason="firmware tests need cmake and gcc: apt-get install cmake gcc")
@@ -168,7 +168,7 @@ def _run_in_child(fw: Path, log: Path, grace: float | None) -> subprocess.Popen:
     code = textwrap.dedent(f"""
         import sys
         from pathlib import Path
-        from lfjc import harness
+        from lfjc.hardware import harness
         sys.exit(harness.run(["--log", {str(log)!r}], build_dir=Path({str(fw)!r}){kw}))
     """)
     return subprocess.Popen([sys.executable, "-c", code], stderr=subprocess.PIPE, text=True,
@@ -238,7 +238,7 @@ def _qemu_with_cwd_under(d: Path) -> list[int]:
                                         (signal.SIGHUP, "lfjc")],
                          ids=lambda v: v.name if isinstance(v, signal.Signals) else v)
 def test_signal_to_lfjc_pil_stops_qemu_and_writes_nothing(tmp_path, sig, target):
-    from lfjc import pil
+    from lfjc.studies import pil
     why = pil.missing_tools()
     if why:
         pytest.skip(why)

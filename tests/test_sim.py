@@ -5,11 +5,11 @@ import numpy as np
 import pytest
 
 from lfjc.derive.lqr import build_lqr, zoh
-from lfjc.metrics import itae, step_figures
+from lfjc.sim.metrics import itae, step_figures
 from lfjc.model import linearize
-from lfjc.reference import reference_samples
-from lfjc.sim import ClosedLoop
-from lfjc.sim_reference import simulate_state_feedback_numpy
+from lfjc.signals.reference import reference_samples
+from lfjc.sim.simulate import ClosedLoop
+from lfjc.sim.sim_reference import simulate_state_feedback_numpy
 
 
 @pytest.fixture(scope="module")

@@ -1,6 +1,6 @@
 """The STM32F4 image (firmware_harness/stm32f4/): it builds, and its emulation build runs the
 generated loop in the 1 kHz timer interrupt on QEMU's netduinoplus2 against the host-side
-virtual cart (lfjc.board), talking to ``lfjc run --daq serial`` as the board would.
+virtual cart (lfjc.hardware.board), talking to ``lfjc run --daq serial`` as the board would.
 
 "Missed" interrupt (fw.c): a timer interrupt of an active run at which the previous
 sample's exchange was not complete (the cart's frame for this sample had not arrived, or
@@ -19,11 +19,11 @@ import subprocess
 
 import pytest
 
-from lfjc import board
+from lfjc.hardware import board
 from lfjc.cli import main
-from lfjc.harness import GENERATED_DIR, SOURCE_DIR
-from lfjc.logs import read_log
-from lfjc.metrics import compute_metrics
+from lfjc.hardware.harness import GENERATED_DIR, SOURCE_DIR
+from lfjc.io.logs import read_log
+from lfjc.sim.metrics import compute_metrics
 
 _why = board.missing_tools(board.TOOLS + ("qemu-system-arm", "cmake", "gcc"))
 if _why:  # in CI (CI=true) a skip fails the run
@@ -92,7 +92,7 @@ def test_ten_seconds_at_1khz_zero_missed_and_host_harness_itae(build, host_singl
     subprocess.run([str(host_single), "--daq", "sim", "--fast", "--controller", "agdi", "--reference", "square",
                     "--duration", "10", "--log", str(ref)], check=True, capture_output=True)
     a, b = read_log(ref), read_log(log)
-    from lfjc.log_schema import HARNESS_TIMING
+    from lfjc.core.log_schema import HARNESS_TIMING
     # same columns, but for the host's per-sample timing (the board reports only its worst case)
     assert list(b) == [c for c in a if c not in HARNESS_TIMING]
     assert (a["t"] == b["t"]).all()

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 from lfjc.cli import main
-from lfjc.config import load_config, parse_config
+from lfjc.core.config import load_config, parse_config
 from lfjc.derive import build_controller
 from lfjc.model import PARAM_NAMES, param_vector
-from lfjc.tune import UNCERTAIN_PARAMS, UNCERTAINTY, TuneError, sample_plants, tune
+from lfjc.studies.tune import UNCERTAIN_PARAMS, UNCERTAINTY, TuneError, sample_plants, tune
 
 SHORT = "0.6"
 
@@ -71,7 +71,7 @@ def test_infeasible_start_is_a_one_line_error(tmp_path, capsys):
 
 def test_unstable_start_is_rejected(cfg):
     bad = cfg.replace("two_loop", c1=5000.0)  # inner loop far beyond what 1 kHz sampling supports
-    from lfjc.diffsim import spectral_radius
+    from lfjc.sim.diffsim import spectral_radius
     assert spectral_radius(bad, build_controller("gdi", bad)) > 1
     with pytest.raises(TuneError, match="infeasible start"):
         tune(bad, "gdi", "sine", duration=0.2, max_iter=2)
@@ -105,7 +105,7 @@ def test_sensitivity_json_is_ranked_and_covers_gains_and_plant(capsys):
 
 
 def test_tuned_compare_takes_each_controller_from_its_own_config(tmp_path, capsys, cfg):
-    from lfjc.config import DEFAULT_CONFIG
+    from lfjc.core.config import DEFAULT_CONFIG
     slow = tmp_path / "lqr.toml"
     slow.write_text(cfg.replace("lqr", position_budget=0.02).to_toml())
     d = str(DEFAULT_CONFIG)
@@ -124,7 +124,7 @@ def test_tuned_compare_takes_each_controller_from_its_own_config(tmp_path, capsy
 def test_margin_line_search_stops_at_the_edge_of_the_targets():
     """The bandwidth scale found meets every margin target on every plant and 0.5 % more
     does not (the bisection's 0.1 % width plus rounding), for the LQR on 2 sampled plants."""
-    from lfjc.tune import bandwidth_scaled, margin_line_search, plant_configs, worst_margins
+    from lfjc.studies.tune import bandwidth_scaled, margin_line_search, plant_configs, worst_margins
     cfg = load_config(None)
     r = margin_line_search(cfg, "lqr", plants=2, s_max=2.0)
     s = r["scale"]
@@ -139,11 +139,11 @@ def test_margin_line_search_stops_at_the_edge_of_the_targets():
 
 
 def test_lqr_delay_design_tunes_through_the_riccati_graph():
-    """lfjc.tune's differentiable DARE (doubling) on the delay-augmented plant gives the
+    """lfjc.studies.tune's differentiable DARE (doubling) on the delay-augmented plant gives the
     5 gains of derive/lqr.py's scipy solution."""
     import casadi as ca
     from lfjc.derive import build_controller
-    from lfjc.tune import lqr_gain_expr
+    from lfjc.studies.tune import lqr_gain_expr
     cfg = load_config(None)
     assert cfg.lqr.design == "delay"
     K = np.array(ca.evalf(lqr_gain_expr(cfg, cfg.lqr.position_budget, cfg.lqr.velocity_budget))).ravel()

@@ -5,13 +5,13 @@ import numpy as np
 import pytest
 
 from lfjc.cli import main
-from lfjc.config import ConfigError
+from lfjc.core.config import ConfigError
 from lfjc.derive.lqr import build_lqr
-from lfjc.excitation import CHIRP_FREQUENCY_RATIO, chirp_samples
+from lfjc.signals.excitation import CHIRP_FREQUENCY_RATIO, chirp_samples
 from lfjc.model import PARAM_NAMES, param_vector, plant_step_parametric
-from lfjc.reference import reference_samples
-from lfjc.sim import ClosedLoop
-from lfjc.twin import TwinLoop, apply_twin_overlay, default_twin_overlay, twin_plant_step, twin_theta
+from lfjc.signals.reference import reference_samples
+from lfjc.sim.simulate import ClosedLoop
+from lfjc.sim.twin import TwinLoop, apply_twin_overlay, default_twin_overlay, twin_plant_step, twin_theta
 
 
 @pytest.fixture(scope="module")

@@ -1,6 +1,6 @@
 /* The PIL link between the host (plant) and this image (controller): two host FIFOs opened
  * through semihosting, one fixed-size little-endian frame each way per sample.
- * lfjc/pil.py mirrors these layouts; change both together (LFJC_PIL_MAGIC names the version).
+ * lfjc/studies/pil.py mirrors these layouts; change both together (LFJC_PIL_MAGIC names the version).
  *
  *   image -> host, once:      struct pil_hello
  *   host  -> image, sample k: lfjc_real y[4], ref[5]   (measurement and reference at t_k)

@@ -110,7 +110,7 @@ static int fault_active(const daq_handle *h, daq_fault_kind kind, long k)
     return h->fault.kind == kind && k >= h->fault.step;
 }
 
-/* One period of a scenario's plant from sample j to j + 1 (lfjc/loop.py, loop_sample): the
+/* One period of a scenario's plant from sample j to j + 1 (lfjc/sim/loop.py, loop_sample): the
  * command in effect at j joins the delay line; with delay d = m + f samples the plant sees
  * c_{j-m} over the period (f = 0), or c_{j-m-1} for f T_s and c_{j-m} for the rest; the
  * disturbance d(t_j) is held over the period. */
@@ -180,7 +180,7 @@ static int sim_read_encoders(daq_handle *h, int32_t counts[2])
         return 0;
     }
     if (h->sc != NULL && h->sc->noise_std > 0.0) {
-        /* Position noise before the encoder (lfjc/loop.py: pos = x + n, then counts). */
+        /* Position noise before the encoder (lfjc/sim/loop.py: pos = x + n, then counts). */
         lfjc_real noisy[2];
         noisy[0] = (lfjc_real)((double)h->x[0] + h->sc->noise_std * gauss(h));
         noisy[1] = (lfjc_real)((double)h->x[1] + h->sc->noise_std * gauss(h));

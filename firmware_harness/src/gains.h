@@ -1,4 +1,4 @@
-/* Live gains (`lfjc run --gains FILE.toml`): the flat file lfjc/harness.py writes,
+/* Live gains (`lfjc run --gains FILE.toml`): the flat file lfjc/hardware/harness.py writes,
  *
  *     lfjc_fw_gains 1
  *     controller NAME

@@ -1,5 +1,5 @@
 /* The reference as the loops sample it: r(t_k) with t_k = k T_s, from the generated
- * lfjc_reference (generated_c/lfjc_reference.h, from lfjc/reference.py). Plain C99 with no OS
+ * lfjc_reference (generated_c/lfjc_reference.h, from lfjc/signals/reference.py). Plain C99 with no OS
  * headers: the host harness and the microcontroller images (stm32f4/) share it. */
 #ifndef LFJC_FW_REFSIG_H
 #define LFJC_FW_REFSIG_H
@@ -7,7 +7,7 @@
 #include "lfjc_reference.h"
 
 /* The reference, sampled per docs/generated-c-api.md: r(t_k) with t_k = k T_s from the
- * generated lfjc_reference (generated_c/lfjc_reference.h, from lfjc/reference.py). */
+ * generated lfjc_reference (generated_c/lfjc_reference.h, from lfjc/signals/reference.py). */
 typedef enum { REF_SQUARE = LFJC_REF_SQUARE, REF_SINE = LFJC_REF_SINE } ref_shape;
 
 typedef struct {

@@ -322,7 +322,7 @@ static void json_column(FILE *f, int first, const char *name, const char *unit, 
     fputc('}', f);
 }
 
-/* The log's columns with their units and meanings, in CSV order (lfjc/log_schema.py). */
+/* The log's columns with their units and meanings, in CSV order (lfjc/core/log_schema.py). */
 static void write_columns(FILE *f, const run_summary *s)
 {
     int j, first = 1;

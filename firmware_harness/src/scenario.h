@@ -1,5 +1,5 @@
-/* A plant scenario for the virtual cart (lfjc/scenario.py), read from the flat file that
- * `lfjc run --scenario` writes (lfjc/harness.py, write_scenario_file):
+/* A plant scenario for the virtual cart (lfjc/sim/scenario.py), read from the flat file that
+ * `lfjc run --scenario` writes (lfjc/hardware/harness.py, write_scenario_file):
  *
  *     lfjc_fw_scenario 1
  *     name NAME
@@ -11,7 +11,7 @@
  *     noise_seed N
  *     disturbance KIND SHAPE AMPLITUDE TIME DURATION   (any number up to SCN_MAX_DIST)
  *
- * KIND: cart_force | joint_force | voltage; SHAPE: step | ramp | pulse (as lfjc.scenario). */
+ * KIND: cart_force | joint_force | voltage; SHAPE: step | ramp | pulse (as lfjc.sim.scenario). */
 #ifndef LFJC_FW_SCENARIO_H
 #define LFJC_FW_SCENARIO_H
 
@@ -45,7 +45,7 @@ typedef struct {
 /* Reads and checks the file; returns 0, or -1 with a one-line message in err. */
 int scenario_load(const char *path, sim_scenario *s, char *err, size_t errlen);
 /* [cart force N, joint-cart force N, voltage offset V] at time t (held over the sample),
- * summed in file order as lfjc.scenario.Scenario.disturbance_samples does. */
+ * summed in file order as lfjc.sim.scenario.Scenario.disturbance_samples does. */
 void scenario_disturbance(const sim_scenario *s, double t, double out[3]);
 
 #endif

@@ -40,7 +40,7 @@
 #define MAX2(a, b) ((a) > (b) ? (a) : (b))
 #define NDIAG_MAX MAX2(MAX2(LFJC_AGDI_NDIAG, LFJC_GDI_NDIAG), LFJC_LQR_NDIAG)
 /* The board's row: k, then r, y_x_c, y_x_jc, y_v_c, y_v_jc, u (the measured columns of the log
- * schema, generated_c/lfjc_log_schema.h) and the diagnostics; lfjc.board writes it as the log. */
+ * schema, generated_c/lfjc_log_schema.h) and the diagnostics; lfjc.hardware.board writes it as the log. */
 #define ROW_FIXED 7
 #define ROW_FLOATS (ROW_FIXED - 1 + NDIAG_MAX)   /* t travels as k */
 #define ROW_BYTES (4u + 4u * ROW_FLOATS)

@@ -1,5 +1,5 @@
 /* Emulation build (QEMU 7.2 netduinoplus2): the encoders and the output are frames on
- * USART3 to the host-side virtual cart (lfjc/board.py), everything else as on the board.
+ * USART3 to the host-side virtual cart (lfjc/hardware/board.py), everything else as on the board.
  *
  * QEMU's TIM2-TIM5 model counts virtual nanoseconds (its clock is 1 GHz) and raises the
  * update interrupt every ARR ns when neither PSC, CNT nor EGR is ever written (a write to

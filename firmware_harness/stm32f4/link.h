@@ -1,4 +1,4 @@
-/* The serial links of the STM32F4 image. lfjc/board.py mirrors every layout here; change
+/* The serial links of the STM32F4 image. lfjc/hardware/board.py mirrors every layout here; change
  * both together (LINK_MAGIC names the version).
  *
  * Host link (USART2: the ST-LINK virtual COM port on the board, a QEMU chardev in

@@ -1,8 +1,8 @@
 import numpy as np
-from lfjc.config import load_config
+from lfjc.core.config import load_config
 from lfjc.derive import build_controller
-from lfjc.sim import ClosedLoop
-from lfjc.twin import TwinLoop, apply_twin_overlay, default_twin_overlay
+from lfjc.sim.simulate import ClosedLoop
+from lfjc.sim.twin import TwinLoop, apply_twin_overlay, default_twin_overlay
 cfg = load_config()
 rig = apply_twin_overlay(cfg, default_twin_overlay())
 out = {}

@@ -1,0 +1,157 @@
+"""Compiled CasADi Functions: a cache of shared libraries and objects, and ctypes calls.
+
+The simulator (:mod:`lfjc.sim.simulate`) compiles each closed-loop structure once into
+``$LFJC_CACHE_DIR`` (default ``~/.cache/lfjc-agdi``), keyed by the hash of its C source;
+the code generator's compile helper (:mod:`lfjc.codegen.build`) caches its object files
+there too. Both sit below the simulator and the code generator, so neither imports the other.
+
+Integrity: a library or object enters the cache only through :func:`store`, which writes it
+under a temporary name, records the SHA-256 of its bytes in a ``.sha256`` file beside it and
+renames both into place. :func:`verified` checks that record before anything is loaded or
+copied out of the cache: a truncated, corrupted or replaced file, or one without its record,
+is removed and rebuilt instead of being loaded into the process. The cache directory is
+created private (mode 0700) and refused when other users can write to it, since a library
+loaded with ctypes runs with the user's rights.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import shutil
+import stat
+import subprocess
+import tempfile
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+
+class CacheError(RuntimeError):
+    """The compile cache cannot be used safely; the message is one line."""
+
+
+def cache_dir() -> Path:
+    d = os.environ.get("LFJC_CACHE_DIR")
+    return Path(d) if d else Path.home() / ".cache" / "lfjc-agdi"
+
+
+def private_dir(d: Path) -> Path:
+    """Create ``d`` (mode 0700) if needed; refuse it if group or others may write to it."""
+    d.mkdir(parents=True, exist_ok=True, mode=0o700)
+    st = d.stat()
+    if st.st_mode & (stat.S_IWGRP | stat.S_IWOTH) and not st.st_mode & stat.S_ISVTX:
+        raise CacheError(f"compile cache {d} is writable by other users: chmod go-w it or set LFJC_CACHE_DIR")
+    if hasattr(os, "getuid") and st.st_uid != os.getuid():
+        raise CacheError(f"compile cache {d} belongs to another user: set LFJC_CACHE_DIR")
+    return d
+
+
+def _digest(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _record(path: Path) -> Path:
+    return path.with_name(path.name + ".sha256")
+
+
+def verified(path: Path) -> bool:
+    """True if ``path`` is in the cache with a matching hash record; a file that fails the
+    check is removed (with its record), so the caller rebuilds it."""
+    rec = _record(path)
+    if not path.is_file():
+        rec.unlink(missing_ok=True)
+        return False
+    try:
+        ok = rec.read_text().strip() == _digest(path)
+    except OSError:
+        ok = False
+    if not ok:
+        path.unlink(missing_ok=True)
+        rec.unlink(missing_ok=True)
+    return ok
+
+
+def store(built: Path, path: Path) -> None:
+    """Move the freshly built file ``built`` to ``path`` in the cache, with its hash record.
+    The record goes in first, so a reader never sees the file without it."""
+    rec_tmp = path.with_name(f"{path.name}.{os.getpid()}.sha256.tmp")
+    try:
+        rec_tmp.write_text(_digest(built) + "\n")
+        rec_tmp.replace(_record(path))
+        built.replace(path)
+    finally:
+        rec_tmp.unlink(missing_ok=True)
+
+
+class NativeFunction:
+    """A CasADi Function compiled to a shared library and called through ctypes.
+
+    Inputs and outputs are dense and passed as pointers into numpy arrays (column-major
+    CasADi matrices = C-order arrays of the transposed shape), so a call copies nothing.
+    """
+
+    def __init__(self, fn: ca.Function, so_path: Path):
+        self.fn = fn
+        self.name = fn.name()
+        lib = ctypes.CDLL(str(so_path))
+        self._lib = lib  # keeps the library loaded
+        self._f = getattr(lib, self.name)
+        ptr = ctypes.POINTER(ctypes.c_double)
+        self._f.argtypes = [ctypes.POINTER(ptr), ctypes.POINTER(ptr), ctypes.POINTER(ctypes.c_longlong), ptr,
+                            ctypes.c_int]
+        self._f.restype = ctypes.c_int
+        sz = [ctypes.c_longlong() for _ in range(4)]
+        getattr(lib, self.name + "_work")(*[ctypes.byref(v) for v in sz])
+        n_arg, n_res, n_iw, n_w = (v.value for v in sz)
+        self._arg = (ptr * max(n_arg, 1))()
+        self._res = (ptr * max(n_res, 1))()
+        self._iw = (ctypes.c_longlong * max(n_iw, 1))()
+        self._w = np.zeros(max(n_w, 1))
+        self._wp = self._w.ctypes.data_as(ptr)
+        self._ptr = ptr
+
+    def call(self, inputs, outputs) -> None:
+        """Evaluate with C-contiguous float64 numpy ``inputs``; results land in ``outputs``."""
+        for i, a in enumerate(inputs):
+            self._arg[i] = a.ctypes.data_as(self._ptr)
+        for i, a in enumerate(outputs):
+            self._res[i] = a.ctypes.data_as(self._ptr)
+        if self._f(self._arg, self._res, self._iw, self._wp, 0) != 0:
+            raise RuntimeError(f"{self.name}: evaluation failed")
+
+
+def _compiler():
+    return shutil.which(os.environ.get("CC", "gcc")) or shutil.which("cc")
+
+
+def compile_function(fn: ca.Function, also=(), suffix: str = "") -> Path:
+    """Code-generate ``fn`` (and the Functions in ``also``, e.g. ``fn.reverse(1)``, into the
+    same library) and compile it with the host C compiler into the cache, keyed by the hash
+    of the C source; return the shared library's path (verified, see the module note)."""
+    name = fn.name()
+    with tempfile.TemporaryDirectory() as tmp:
+        cg = ca.CodeGenerator(f"{name}.c", {"with_header": False, "verbose": False})
+        for f in (fn, *also):
+            cg.add(f)
+        cg.generate(tmp + os.sep)
+        src = Path(tmp, f"{name}.c").read_text()
+    key = hashlib.sha256((src + ca.__version__).encode()).hexdigest()[:20]
+    d = private_dir(cache_dir())
+    stem = f"{name}{suffix}_{key}"
+    so = d / f"{stem}.so"
+    if not verified(so):
+        # Compiled in a private temporary folder under a fixed relative name, so the
+        # library's bytes (its FILE symbol included) do not depend on the process.
+        with tempfile.TemporaryDirectory(dir=d, prefix=".build-") as work:
+            Path(work, f"{stem}.c").write_text(src)
+            subprocess.run([_compiler(), "-O2", "-std=c99", "-fPIC", "-shared", f"{stem}.c", "-o", "lib.so",
+                            "-lm"], check=True, capture_output=True, cwd=work)
+            store(Path(work, "lib.so"), so)
+    return so

@@ -1,0 +1,769 @@
+"""The STM32F4 board: build and flash its image, talk to it over the serial link, and run
+the emulation build against a host-side virtual cart.
+
+``firmware_harness/stm32f4/`` holds the firmware (README.md there: pins, wiring, bring-up).
+Its host link (``link.h``, mirrored here) is text commands one way and checksummed binary
+frames the other; :func:`run_serial` starts a run, receives the log rows and writes the
+CSV and sidecar of the host harness (``firmware_harness/src/runlog.c``).
+
+Emulation (QEMU 7.2 ``netduinoplus2``): the image ``lfjc_stm32f4_emu.elf`` replaces the
+encoders and the DAC by frames on USART3 to :func:`serve_cart` (a separate process:
+``python -m lfjc.hardware.board cart``), which steps the generated single-precision plant
+(``generated_c/single/lfjc_plant.c`` compiled with the host's C compiler) and answers the
+encoder counts. QEMU runs with ``-icount shift=0,sleep=off``: virtual time advances 1 ns
+per instruction and jumps to the next timer event while the core sleeps, so the loop's
+1 kHz timer interrupt runs in virtual time, time stamps count instructions, and the host's
+speed does not set the loop's rate. While the image waits for the cart it writes padding
+into a one-page FIFO (io_emu.c): when the cart does not read, QEMU's CPU blocks and virtual
+time stops, so a slow or descheduled host costs at most a few tens of thousands of guest
+instructions of the 1,000,000 in a sample period.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import fcntl
+import json
+import math
+import os
+import re
+import select
+import shutil
+import signal
+import socket
+import struct
+import subprocess
+import sys
+import tempfile
+import termios
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from lfjc.core.config import PROJECT_ROOT
+from lfjc.hardware.harness import HarnessError, build_error_line, image_size, make_images
+
+FW_DIR = PROJECT_ROOT / "firmware_harness" / "stm32f4"
+BUILD_DIR = PROJECT_ROOT / "build" / "stm32f4"
+GENERATED_DIR = PROJECT_ROOT / "generated_c"
+BOARDS = ("stm32f4",)
+PROBES = ("stlink",)
+IMAGE = "lfjc_stm32f4"
+EMU_IMAGE = "lfjc_stm32f4_emu"
+MACHINE = "netduinoplus2"
+ICOUNT_SHIFT = 0
+TOOLS = ("arm-none-eabi-gcc", "arm-none-eabi-size", "arm-none-eabi-objcopy", "make")
+INSTALL_HINT = "install gcc-arm-none-eabi libnewlib-arm-none-eabi (Debian packages)"
+BAUD = 2_000_000
+FLASH_ADDRESS = 0x08000000
+
+# ---- link.h ---------------------------------------------------------------------------
+SYNC = b"\xa5\x5a"
+LINK_MAGIC = b"LFJCSTM1"
+HELLO = struct.Struct("<8s6If3I2f24s64s")
+END = struct.Struct("<IiIiIIIfiIIIII")
+FAULT = struct.Struct("<IIIi")
+IO_NAMES = {1: "board", 2: "emu"}
+OUTPUT_NAMES = {1: "dac", 2: "pwm"}
+DETAILS = {0: None, 1: "the virtual cart's frame had not arrived by the next timer interrupt",
+           2: "a virtual cart frame failed its checksum or sequence",
+           3: "the board's transmit buffer overflowed: rows were lost"}
+CART_OUT = struct.Struct("<BBHBB")
+CART_IN = struct.Struct("<BBiiBB")
+CART_OUT_SYNC, CART_IN_SYNC = 0xC5, 0x3C
+CART_OUT_OPEN, CART_OUT_FINAL, CART_OUT_FAULT = 1, 2, 4
+CART_IN_NAN = 1
+
+
+def _read_causes() -> tuple:
+    """``fw_cause`` of firmware_harness/src/supervisor.h as ``(exit_reason, exit code)`` in enum
+    order, read from the table of supervisor.c that the board image is built with (one
+    definition: the board sends the enum index)."""
+    src = FW_DIR.parent / "src" / "supervisor.c"
+    rows = re.findall(r'^\s*\{(\d+), "([a-z_]+)", "', src.read_text(), re.M)
+    if not rows:
+        raise RuntimeError(f"{src}: no stop-cause table")
+    return tuple((name, int(code)) for code, name in rows)
+
+
+CAUSES = _read_causes()
+CAUSE_INDEX = {name: i for i, (name, _) in enumerate(CAUSES)}
+
+
+class BoardError(HarnessError):
+    """The board image could not be built, flashed or talked to; the message is one line."""
+
+
+class PortError(BoardError):
+    """The --port given cannot be opened (bad input rather than a board fault)."""
+
+
+def fletcher16(data: bytes) -> int:
+    s1 = s2 = 0
+    for b in data:
+        s1 = (s1 + b) % 255
+        s2 = (s2 + s1) % 255
+    return s1 | (s2 << 8)
+
+
+# ---- building and flashing --------------------------------------------------------------
+def missing_tools(tools=TOOLS) -> str | None:
+    missing = [t for t in tools if shutil.which(t) is None]
+    if not missing:
+        return None
+    return f"the STM32F4 image needs {', '.join(missing)}: {INSTALL_HINT}" + (" make" if "make" in missing else "")
+
+
+def build_images(build_dir: Path | None = None, generated_dir: Path | None = None, images=None) -> Path:
+    """Build the images (``make``, incremental) from ``generated_dir/single`` into ``build_dir``
+    (default ``build/stm32f4``); return the build directory."""
+    why = missing_tools()
+    if why:
+        raise BoardError(why)
+    generated_dir = Path(generated_dir or GENERATED_DIR).resolve()
+    single = generated_dir / "single"
+    if not (single / "lfjc_api.h").exists():
+        raise BoardError(f"{single} has no generated code: run 'lfjc codegen' first")
+    build_dir = Path(build_dir or BUILD_DIR).resolve()
+    p = make_images(FW_DIR, build_dir, generated_dir, single, [f"IMAGES={' '.join(images)}"] if images else [])
+    if p.returncode != 0:
+        raise BoardError(f"building the STM32F4 image failed: {build_error_line(p)}")
+    return build_dir
+
+
+
+def openocd_command(elf: Path, probe: str = "stlink") -> list[str]:
+    """The OpenOCD call that writes ``elf`` to the NUCLEO-F446RE's flash over its ST-LINK,
+    verifies it and resets the board."""
+    if probe not in PROBES:
+        raise BoardError(f"unknown probe {probe!r} (known: {', '.join(PROBES)})")
+    return ["openocd", "-f", "interface/stlink.cfg", "-f", "target/stm32f4x.cfg",
+            "-c", f"program {elf} verify reset exit"]
+
+
+def stlink_present() -> bool:
+    """Whether an ST-LINK (USB vendor 0483, products 3748/374b/374e/374f/3752/3753) is attached."""
+    products = {"3748", "374b", "374e", "374f", "3752", "3753"}
+    for dev in Path("/sys/bus/usb/devices").glob("*"):
+        try:
+            vendor = (dev / "idVendor").read_text().strip().lower()
+            product = (dev / "idProduct").read_text().strip().lower()
+        except OSError:
+            continue
+        if vendor == "0483" and product in products:
+            return True
+    return False
+
+
+# ---- the host link -----------------------------------------------------------------------
+class Link:
+    """The board's host link over a tty (``/dev/ttyACM0``: raw, 8N1, :data:`BAUD`) or a
+    socket (``unix:PATH`` or ``tcp:HOST:PORT``, as QEMU's ``-serial`` chardevs give it)."""
+
+    def __init__(self, port: str, timeout: float = 5.0):
+        self.port = port
+        self.fd = -1
+        self._sock = None
+        self._buf = bytearray()
+        deadline = time.monotonic() + timeout
+        try:
+            if port.startswith("unix:") or port.startswith("tcp:"):
+                while True:
+                    try:
+                        if port.startswith("unix:"):
+                            s = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+                            s.connect(port[5:])
+                        else:
+                            host, _, p = port[4:].rpartition(":")
+                            s = socket.create_connection((host or "localhost", int(p)), timeout=timeout)
+                        break
+                    except (FileNotFoundError, ConnectionRefusedError):
+                        s.close()
+                        if time.monotonic() > deadline:
+                            raise
+                        time.sleep(0.02)
+                s.setblocking(False)
+                self._sock = s
+                self.fd = s.fileno()
+            else:
+                self.fd = os.open(port, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
+                self._raw_tty(self.fd)
+        except (OSError, ValueError) as exc:
+            self.close()
+            raise PortError(f"--port {port}: cannot open: {exc}") from None
+
+    @staticmethod
+    def _raw_tty(fd):
+        attrs = termios.tcgetattr(fd)
+        attrs[0] = 0                                           # iflag
+        attrs[1] = 0                                           # oflag
+        attrs[2] = termios.CS8 | termios.CREAD | termios.CLOCAL  # cflag: 8N1
+        attrs[3] = 0                                           # lflag
+        speed = getattr(termios, f"B{BAUD}")
+        attrs[4] = attrs[5] = speed
+        attrs[6][termios.VMIN] = 0
+        attrs[6][termios.VTIME] = 0
+        termios.tcsetattr(fd, termios.TCSANOW, attrs)
+        termios.tcflush(fd, termios.TCIOFLUSH)
+
+    def close(self):
+        if self._sock is not None:
+            self._sock.close()
+        elif self.fd >= 0:
+            os.close(self.fd)
+        self._sock = None
+        self.fd = -1
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def send(self, line: str) -> None:
+        data = (line + "\n").encode()
+        while data:
+            select.select([], [self.fd], [], 1.0)
+            try:
+                n = os.write(self.fd, data)
+            except BlockingIOError:
+                continue
+            data = data[n:]
+
+    def _fill(self, timeout: float) -> bool:
+        ready, _, _ = select.select([self.fd], [], [], timeout)
+        if not ready:
+            return False
+        try:
+            chunk = os.read(self.fd, 65536)
+        except BlockingIOError:
+            return True
+        if not chunk:
+            raise BoardError(f"{self.port}: the link closed")
+        self._buf += chunk
+        return True
+
+    def frame(self, timeout: float):
+        """The next valid frame as ``(type, payload)``, or ``None`` after ``timeout`` s of
+        silence. Bytes that do not form a valid frame are skipped."""
+        deadline = time.monotonic() + timeout
+        while True:
+            b = self._buf
+            i = b.find(SYNC)
+            if i < 0:
+                del b[:max(0, len(b) - 1)]
+            else:
+                del b[:i]
+                if len(b) >= 5:
+                    n = b[3] | (b[4] << 8)
+                    if n > 256:
+                        del b[:2]
+                        continue
+                    if len(b) >= 7 + n:
+                        body = bytes(b[2:5 + n])
+                        chk = b[5 + n] | (b[6 + n] << 8)
+                        if fletcher16(body) == chk:
+                            del b[:7 + n]
+                            return chr(body[0]), body[3:]
+                        del b[:2]
+                        continue
+            left = deadline - time.monotonic()
+            if left <= 0 or not self._fill(left):
+                return None
+
+    def expect(self, kinds: str, timeout: float, what: str):
+        """The next frame of a type in ``kinds``; ``X`` (refused) raises with its text."""
+        deadline = time.monotonic() + timeout
+        while True:
+            f = self.frame(max(0.0, deadline - time.monotonic()))
+            if f is None:
+                raise BoardError(f"{self.port}: no answer from the board within {timeout:g} s ({what})")
+            kind, payload = f
+            if kind == "X":
+                raise BoardError(f"the board refused {what}: {payload.decode(errors='replace')}")
+            if kind in kinds:
+                return kind, payload
+
+    def command(self, line: str, timeout: float = 5.0) -> None:
+        self.send(line)
+        self.expect("A", timeout, repr(line))
+
+    def hello(self, timeout: float = 5.0) -> Hello:
+        """Ask until the board answers: bytes sent before its USART is enabled are lost (a
+        board just reset, an emulation just started)."""
+        deadline = time.monotonic() + timeout
+        while True:
+            self.send("hello")
+            f = self.frame(min(0.3, max(0.0, deadline - time.monotonic())))
+            while f is not None and f[0] != "H":
+                f = self.frame(0.05)
+            if f is not None:
+                return Hello.parse(f[1])
+            if time.monotonic() >= deadline:
+                raise BoardError(f"{self.port}: no answer from the board within {timeout:g} s (hello)")
+
+
+@dataclass
+class Hello:
+    io: str
+    output: str
+    real_size: int
+    ndiag_max: int
+    runtime_gains: bool
+    sample_rate_hz: int
+    T_s: float
+    stamp_hz: int
+    cpu_hz: int
+    zero_code: int
+    volts_per_code: float
+    ref_offset: float
+    controllers: tuple
+    config_sha256: str
+
+    @classmethod
+    def parse(cls, payload: bytes) -> Hello:
+        if len(payload) != HELLO.size:
+            raise BoardError(f"the board's hello has {len(payload)} bytes, expected {HELLO.size}: "
+                             f"rebuild and flash the image")
+        v = HELLO.unpack(payload)
+        if v[0] != LINK_MAGIC:
+            raise BoardError(f"the board speaks another link protocol ({v[0]!r}): rebuild and flash the image")
+        return cls(IO_NAMES.get(v[1], "?"), OUTPUT_NAMES.get(v[2], "?"), v[3], v[4], bool(v[5]), v[6], v[7],
+                   v[8], v[9], v[10], v[11], v[12], tuple(v[13].rstrip(b"\0").decode().split(",")),
+                   v[14].decode(errors="replace"))
+
+
+def end_frame(payload: bytes) -> dict:
+    keys = ("cause", "exit_code", "steps", "stop_step", "interrupts", "missed", "rows_dropped", "last_voltage",
+            "last_code", "worst_isr", "worst_output", "worst_step", "detail", "worst_wait")
+    return dict(zip(keys, END.unpack(payload)))
+
+
+def stamps_to(hello: Hello, stamps: int) -> int:
+    """Time stamps as cycles (board: the DWT cycle counter) or instructions (emulation:
+    virtual ns at ``-icount shift=0``, one instruction each)."""
+    if hello.io == "emu":
+        return int(round(stamps / 2 ** ICOUNT_SHIFT))
+    return int(stamps)
+
+
+def diag_names(controller: str, generated_dir: Path | None = None) -> list[str]:
+    """``lfjc_<controller>_diag_names`` as the generated C defines them."""
+    src = Path(generated_dir or GENERATED_DIR) / "single" / f"lfjc_{controller}.c"
+    m = re.search(r"lfjc_%s_diag_names\[[^\]]*\]\s*=\s*\{(.*?)\};" % controller, src.read_text(), re.S)
+    if m is None:
+        raise BoardError(f"{src}: no lfjc_{controller}_diag_names")
+    return re.findall(r'"([^"]*)"', m.group(1))
+
+
+def _fmt(v: float) -> str:
+    return "%.17g" % v
+
+
+@dataclass
+class SerialRun:
+    rows: list = field(default_factory=list)
+    end: dict | None = None
+    fault: tuple | None = None
+    hello: Hello | None = None
+    wall_time_s: float = 0.0
+    detail: str | None = None
+
+
+def run_serial(port: str, controller: str, reference: str, frequency: float, amplitude: float, n_steps: int,
+               timeout: float = 5.0, gains=None, stop_after: int | None = None, commands=(),
+               config_sha256: str | None = None) -> SerialRun:
+    """One run on the board at ``port``: ``hello`` (its config must be ``config_sha256`` when
+    given), ``ctrl``, ``ref``, gains, ``start N``; rows until the end frame. ``stop_after`` sends ``stop`` after that many rows (as
+    Ctrl-C does); extra ``commands`` are sent after the start (tests)."""
+    res = SerialRun()
+    with Link(port, timeout) as link:
+        res.hello = h = link.hello(timeout)
+        if config_sha256 is not None and h.config_sha256 != config_sha256:
+            raise BoardError(f"the board's image was built from another config ({h.config_sha256[:12]}..., "
+                             f"expected {config_sha256[:12]}...): flash it again with 'lfjc flash --board stm32f4'")
+        if controller not in h.controllers:
+            raise BoardError(f"the board has no {controller} controller (it has {', '.join(h.controllers)})")
+        link.command(f"ctrl {controller}", timeout)
+        link.command(f"ref {reference} {frequency!r} {amplitude!r}", timeout)
+        for i, v in (gains or {}).items():
+            if not h.runtime_gains:
+                raise BoardError("this image has no runtime gains: flash lfjc_stm32f4_gains")
+            link.command(f"gain {i} {v!r}", timeout)
+        t0 = time.monotonic()
+        link.command(f"start {n_steps}", timeout)
+        for c in commands:
+            link.send(c)
+        stopping = False
+        try:
+            while True:
+                f = link.frame(timeout)
+                if f is None:
+                    res.detail = f"no frame from the board for {timeout:g} s"
+                    break
+                kind, payload = f
+                if kind == "R":
+                    k = struct.unpack_from("<I", payload)[0]
+                    vals = struct.unpack_from(f"<{(len(payload) - 4) // 4}f", payload, 4)
+                    res.rows.append((k, vals))
+                    if stop_after is not None and len(res.rows) >= stop_after and not stopping:
+                        link.send("stop")
+                        stopping = True
+                elif kind == "E":
+                    res.end = end_frame(payload)
+                    break
+                elif kind == "F":
+                    res.fault = FAULT.unpack(payload)
+                    res.detail = "CPU fault on the board (exception %d, CFSR 0x%08x, PC 0x%08x); output at 0 V" \
+                        % res.fault[:3]
+                    break
+        except KeyboardInterrupt:
+            link.send("stop")
+            while res.end is None:
+                f = link.frame(timeout)
+                if f is None:
+                    break
+                if f[0] == "R":
+                    k = struct.unpack_from("<I", f[1])[0]
+                    res.rows.append((k, struct.unpack_from(f"<{(len(f[1]) - 4) // 4}f", f[1], 4)))
+                elif f[0] == "E":
+                    res.end = end_frame(f[1])
+        res.wall_time_s = time.monotonic() - t0
+    return res
+
+
+def write_run(res: SerialRun, log: Path, controller: str, reference: str, frequency: float, amplitude: float,
+              duration: float, config_sha256: str, manifest_sha256: str, names: list[str]) -> int:
+    """The CSV and ``LOG.json`` of the host harness from a serial run; returns its exit code."""
+    from lfjc.core.atomic import atomic_path, write_text_atomic
+
+    h = res.hello
+    ndiag = len(names)
+    T_s = float(h.T_s)
+    from lfjc.core import log_schema
+    header = [*log_schema.MEASURED_LAYOUT, *names]  # the board logs what it measured
+    lines = [",".join(header)]
+    for i, (k, vals) in enumerate(res.rows):
+        if k != i:
+            res.detail = res.detail or f"row {i} of the board is sample {k}: rows were lost"
+            break
+        lines.append(",".join([_fmt(k * T_s), *(_fmt(v) for v in vals[:6 + ndiag])]))
+    steps = len(lines) - 1
+    end = res.end
+    if end is not None and 0 <= end["cause"] < len(CAUSES):
+        exit_reason, exit_code = CAUSES[end["cause"]]
+        detail = res.detail or DETAILS.get(end["detail"])
+        last_voltage = float(end["last_voltage"])
+        stop_step = end["stop_step"] if end["stop_step"] >= 0 else None
+        if steps != end["steps"]:
+            detail = detail or f"the board sent {end['steps']} rows, {steps} arrived"
+            exit_reason, exit_code = "log_error", 5
+    else:
+        exit_reason, exit_code = "daq_read_error", 16
+        detail = res.detail or "the serial link ended without an end frame"
+        last_voltage = None
+        stop_step = steps
+    stamp = float(h.stamp_hz) or math.nan
+
+    def ns(v):
+        return int(round(v / stamp * 1e9)) if end is not None and math.isfinite(stamp) else 0
+
+    summary = {
+        "config_sha256": h.config_sha256, "manifest_sha256": manifest_sha256 or None, "backend": "serial",
+        "board": f"stm32f4-{h.io}", "controller": controller, "sensor": "rig", "reference": reference,
+        "frequency": frequency, "amplitude": amplitude, "offset": float(h.ref_offset), "fault": None, "T_s": T_s,
+        "duration": duration, "steps": steps, "stop_step": stop_step, "paced": True,
+        "realtime": "timer interrupt", "overruns": end["missed"] if end else 0,
+        "worst_latency_ns": ns(end["worst_output"]) if end else 0, "wall_time_s": res.wall_time_s,
+        "last_voltage": last_voltage, "exit_reason": exit_reason, "exit_code": exit_code, "detail": detail,
+        "columns": log_schema.sidecar_columns(header),
+    }
+    with atomic_path(log) as tmp:
+        tmp.write_text("\n".join(lines) + "\n")
+        write_text_atomic(Path(str(log) + ".json"), json.dumps(summary, indent=2) + "\n")
+    return exit_code
+
+
+# ---- the virtual cart (emulation) -----------------------------------------------------
+class Plant:
+    """``lfjc_plant_step`` of ``generated_c/single`` (float), compiled with the host's C compiler."""
+
+    def __init__(self, generated_dir: Path | None = None, build_dir: Path | None = None):
+        single = Path(generated_dir or GENERATED_DIR).resolve() / "single"
+        out = Path(build_dir or BUILD_DIR) / "host"
+        out.mkdir(parents=True, exist_ok=True)
+        lib = out / "liblfjc_plant_single.so"
+        srcs = [single / "lfjc_plant.c", single / "lfjc_plant_casadi.c"]
+        if not lib.exists() or any(s.stat().st_mtime > lib.stat().st_mtime for s in srcs):
+            cc = shutil.which(os.environ.get("CC", "gcc")) or shutil.which("cc")
+            if cc is None:
+                raise BoardError("no host C compiler (gcc) for the virtual cart's plant")
+            tmp = lib.with_suffix(f".{os.getpid()}.tmp")
+            p = subprocess.run([cc, "-O2", "-ffp-contract=off", "-fPIC", "-shared", f"-I{single}", *map(str, srcs),
+                                "-o", str(tmp), "-lm"], capture_output=True, text=True)
+            if p.returncode != 0:
+                raise BoardError(f"compiling the virtual cart's plant failed: {p.stderr.strip()[:200]}")
+            tmp.replace(lib)
+        self._lib = ctypes.CDLL(str(lib))
+        self._step = self._lib.lfjc_plant_step
+        self._step.argtypes = [ctypes.POINTER(ctypes.c_float), ctypes.c_float, ctypes.POINTER(ctypes.c_float)]
+        self._step.restype = ctypes.c_int
+        self.x = (ctypes.c_float * 4)()
+        self._next = (ctypes.c_float * 4)()
+
+    def reset(self):
+        for i in range(4):
+            self.x[i] = 0.0
+
+    def step(self, u: float) -> None:
+        if self._step(self.x, u, self._next) != 0:
+            raise BoardError("lfjc_plant_step failed")
+        ctypes.memmove(self.x, self._next, ctypes.sizeof(self.x))
+
+
+def encoder_m_per_count(generated_dir: Path | None = None) -> float:
+    """LFJC_ENCODER_M_PER_COUNT of ``generated_c/single`` as the C float it is there."""
+    api = (Path(generated_dir or GENERATED_DIR) / "single" / "lfjc_api.h").read_text()
+    m = re.search(r"#define\s+LFJC_ENCODER_M_PER_COUNT\s+([0-9.eE+-]+)f", api)
+    if m is None:
+        raise BoardError("LFJC_ENCODER_M_PER_COUNT not found in generated_c/single/lfjc_api.h")
+    return struct.unpack("<f", struct.pack("<f", float(m.group(1))))[0]
+
+
+def serve_cart(path: str, record: Path, generated_dir: Path | None = None, build_dir: Path | None = None,
+               mute_at: int = -1, nan_at: int = -1, ready=None) -> None:
+    """The virtual cart on the emulation's cart link (QEMU's USART3 pipe chardev ``path``).
+
+    Each output frame of sample k (a DAC code) is held for one period: the plant steps once
+    under it and the encoder counts of sample k+1 go back, ``floor(x / K_enc + 0.5)`` as in
+    the host harness's virtual cart. From sample ``mute_at`` on the cart stops answering;
+    the counts of sample ``nan_at`` carry the NaN test flag. On EOF the frames received are
+    written to ``record`` (JSON)."""
+    plant = Plant(generated_dir, build_dir)
+    k_enc = encoder_m_per_count(generated_dir)
+    # QEMU's pipe chardev: it reads PATH.in and writes PATH.out (both opened read-write,
+    # so neither open waits). One page of FIFO capacity bounds the padding the image can
+    # write while this process does not read (see io_emu.c).
+    rx = os.open(path + ".out", os.O_RDONLY)
+    fcntl.fcntl(rx, 1031, 4096)            # F_SETPIPE_SZ
+    tx = os.open(path + ".in", os.O_WRONLY)
+    if ready is not None:
+        ready()
+    writes, buf = [], bytearray()
+    k = -1              # sample of the next counts to send
+    zero = 2048
+    lsb = 20.0 / 4096.0
+    running = False
+
+    def counts_frame(kk: int) -> bytes:
+        c = [int(math.floor(float(plant.x[i]) / k_enc + 0.5)) for i in (0, 1)]
+        flags = CART_IN_NAN if kk == nan_at else 0
+        body = struct.pack("<BBiiB", CART_IN_SYNC, kk & 0xFF, c[0], c[1], flags)
+        return body + bytes([sum(body) & 0xFF])
+
+    def send(data: bytes) -> None:
+        while data:
+            data = data[os.write(tx, data):]
+
+    try:
+        while True:
+            chunk = os.read(rx, 65536)
+            if not chunk:
+                break
+            buf += chunk
+            while True:
+                i = buf.find(CART_OUT_SYNC)      # skips the padding (0x00)
+                if i < 0:
+                    buf.clear()
+                    break
+                del buf[:i]
+                if len(buf) < CART_OUT.size:
+                    break
+                sync, seq, code, flags, chk = CART_OUT.unpack_from(buf)
+                if sum(buf[:5]) & 0xFF != chk:
+                    del buf[0]
+                    continue
+                del buf[:CART_OUT.size]
+                writes.append((seq, code, flags))
+                if flags & CART_OUT_OPEN:
+                    plant.reset()
+                    k = 0
+                    running = True
+                    send(counts_frame(0))
+                elif flags & (CART_OUT_FINAL | CART_OUT_FAULT):
+                    running = False
+                elif running:
+                    if mute_at >= 0 and k >= mute_at:
+                        continue
+                    plant.step((code - zero) * lsb)
+                    k += 1
+                    send(counts_frame(k))
+    finally:
+        os.close(rx)
+        os.close(tx)
+        tmp = Path(str(record) + ".tmp")
+        tmp.write_text(json.dumps({"writes": writes}))
+        tmp.replace(record)
+
+
+class Emulation:
+    """QEMU running the emulation image with the virtual cart on USART3; ``port`` is its host
+    link (USART2) for :class:`Link` or ``lfjc run --daq serial --port``. QEMU and the cart
+    are killed on leaving, whatever happened; ``cart_record()`` then gives the frames the
+    cart received."""
+
+    def __init__(self, elf: Path, generated_dir: Path | None = None, build_dir: Path | None = None,
+                 mute_at: int = -1, nan_at: int = -1, icount_shift: int = ICOUNT_SHIFT):
+        qemu = shutil.which("qemu-system-arm")
+        if qemu is None:
+            raise BoardError("the emulation needs qemu-system-arm: install qemu-system-arm (Debian package)")
+        self._tmp = tempfile.TemporaryDirectory(prefix="lfjc-stm32-")
+        d = Path(self._tmp.name)
+        self.port = f"unix:{d / 'link.sock'}"
+        self.record = d / "cart.json"
+        self.qemu = self.cart = None
+        self._stderr = open(d / "qemu.stderr", "w+b")
+        try:
+            for end in ("in", "out"):
+                os.mkfifo(d / f"cart.{end}")
+            self.qemu = subprocess.Popen(
+                [qemu, "-machine", MACHINE, "-nodefaults", "-display", "none", "-monitor", "none",
+                 "-serial", "null", "-serial", f"unix:{d / 'link.sock'},server=on,wait=off",
+                 "-chardev", f"pipe,id=cart,path={d / 'cart'}", "-serial", "chardev:cart",
+                 "-icount", f"shift={icount_shift},align=off,sleep=off", "-kernel", str(Path(elf).resolve())],
+                cwd=d, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=self._stderr)
+            self.cart = subprocess.Popen(
+                [sys.executable, "-m", "lfjc.hardware.board", "cart", str(d / "cart"), str(self.record),
+                 "--generated", str(Path(generated_dir or GENERATED_DIR)), "--build", str(Path(build_dir or BUILD_DIR)),
+                 "--mute-at", str(mute_at), "--nan-at", str(nan_at)],
+                stdin=subprocess.DEVNULL, stdout=subprocess.PIPE)
+            # The FIFO's capacity must be set before the image writes to it.
+            ready, _, _ = select.select([self.cart.stdout], [], [], 60.0)
+            if not ready or self.cart.stdout.readline().strip() != b"ready":
+                raise BoardError("the virtual cart did not start")
+        except BaseException:
+            self.close()
+            raise
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def close(self):
+        for p in (self.qemu, self.cart):
+            if p is not None and p.poll() is None:
+                if p is self.cart:
+                    try:
+                        p.wait(timeout=0.2)
+                        continue
+                    except subprocess.TimeoutExpired:
+                        pass
+                p.kill()
+            if p is not None:
+                p.wait()
+        self.qemu = None
+        if self.cart is not None:
+            self.cart.stdout.close()
+            self.cart = None
+        self._stderr.close()
+
+    def stop(self) -> dict:
+        """End QEMU, let the cart write its record, return it."""
+        if self.qemu is not None and self.qemu.poll() is None:
+            self.qemu.kill()
+            self.qemu.wait()
+        if self.cart is not None:
+            try:
+                self.cart.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                self.cart.kill()
+                self.cart.wait()
+        return json.loads(self.record.read_text()) if self.record.exists() else {"writes": []}
+
+    def cleanup(self):
+        self.close()
+        self._tmp.cleanup()
+
+
+def report(duration: float = 10.0, build_dir: Path | None = None) -> str:
+    """The numbers of firmware_harness/stm32f4/README.md: image sizes, and an emulated run of
+    AGDI (square and sine references) with its timer-interrupt accounting and worst-case
+    instruction counts."""
+    from lfjc.hardware.harness import SOURCE_DIR
+    from lfjc.io.logs import read_log
+    from lfjc.sim.metrics import compute_metrics
+
+    build = build_images(build_dir)
+    host = Path(build) / "fw_single"
+    for cmd in (["cmake", "-S", str(SOURCE_DIR), "-B", str(host), f"-DLFJC_GENERATED_DIR={GENERATED_DIR / 'single'}",
+                 "-DCMAKE_BUILD_TYPE=Release", "-DLFJC_WITH_QUANSER=OFF"],
+                ["cmake", "--build", str(host), "--target", "lfjc_fw", "-j2"]):
+        subprocess.run(cmd, check=True, capture_output=True)
+    lines = ["image                      text    data     bss"]
+    for name in (IMAGE, f"{IMAGE}_pwm", f"{IMAGE}_gains", EMU_IMAGE):
+        sz = image_size(build / f"{name}.elf")
+        lines.append(f"{name:<24} {sz['text']:6d}  {sz['data']:6d}  {sz['bss']:6d}")
+    n = int(round(duration * 1000))
+    itaes = []
+    lines.append("")
+    lines.append("run (agdi, emulation)   interrupts  missed  worst: ISR  entry->output  agdi_step  "
+                 "cart wait   [instructions]")
+    for ref, freq in (("square", 0.2), ("sine", 0.2)):
+        emu = Emulation(build / f"{EMU_IMAGE}.elf", build_dir=build)
+        try:
+            res = run_serial(emu.port, "agdi", ref, freq, 0.02, n, timeout=30)
+        finally:
+            emu.cleanup()
+        e, h = res.end, res.hello
+        lines.append(f"{ref:<6} {n:6d} samples     {e['interrupts']:6d}  {e['missed']:6d}  "
+                     f"{stamps_to(h, e['worst_isr']):10d}  {stamps_to(h, e['worst_output']):13d}  "
+                     f"{stamps_to(h, e['worst_step']):9d}  "
+                     f"{stamps_to(h, e['worst_wait']):9d}   exit {CAUSES[e['cause']][0]}")
+        with tempfile.TemporaryDirectory() as d:
+            write_run(res, Path(d) / "b.csv", "agdi", ref, freq, 0.02, duration, "", "", diag_names("agdi"))
+            subprocess.run([str(host / "lfjc_fw"), "--daq", "sim", "--fast", "--controller", "agdi", "--reference",
+                            ref, "--frequency", repr(freq), "--amplitude", "0.02", "--duration", repr(duration),
+                            "--log", str(Path(d) / "h.csv")], check=True, capture_output=True)
+            itae = [compute_metrics(c["t"], c["r"], c["y_x_c"], c["y_x_jc"], c["u"])["itae_xc"]
+                    for c in (read_log(Path(d) / "b.csv"), read_log(Path(d) / "h.csv"))]
+        itaes.append(f"{ref}: ITAE x_c board {itae[0]:.6g}, host harness (single) {itae[1]:.6g}, "
+                     f"ratio - 1 = {itae[0] / itae[1] - 1:+.2e}")
+    return "\n".join(lines + [""] + itaes)
+
+
+def main(argv=None) -> int:
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="python -m lfjc.hardware.board")
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    c = sub.add_parser("cart", help="the virtual cart on an emulation's cart link")
+    c.add_argument("path", help="the FIFO pair PATH.in, PATH.out of QEMU's pipe chardev")
+    c.add_argument("record")
+    c.add_argument("--generated")
+    c.add_argument("--build")
+    c.add_argument("--mute-at", type=int, default=-1)
+    c.add_argument("--nan-at", type=int, default=-1)
+    r = sub.add_parser("report", help="image sizes and the emulated run's timing (README numbers)")
+    r.add_argument("--duration", type=float, default=10.0)
+    a = ap.parse_args(argv)
+    if a.cmd == "report":
+        try:
+            print(report(a.duration))
+        except BoardError as exc:
+            print(f"python -m lfjc.hardware.board: error: {exc}", file=sys.stderr)
+            return 1
+        return 0
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
+    try:
+        serve_cart(a.path, Path(a.record), a.generated and Path(a.generated), a.build and Path(a.build),
+                   a.mute_at, a.nan_at, ready=lambda: print("ready", flush=True))
+    except (BoardError, OSError) as exc:
+        print(f"lfjc.hardware.board cart: {exc}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""The reference and excitation signals (CasADi Functions)."""

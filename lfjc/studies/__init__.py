@@ -1,0 +1,1 @@
+"""The studies: each one's runs, report and figures."""
