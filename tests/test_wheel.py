@@ -120,6 +120,13 @@ def test_the_wheel_works_outside_the_checkout(installed, tmp_path):
             assert packaged.is_file(), f"{rel} is not in the wheel"
             assert packaged.read_bytes() == (CHECKOUT / rel).read_bytes(), rel
 
+    # Every module of every (sub)package is in the wheel (pyproject.toml lists the packages).
+    for folder in ("lfjc", "model", "derive", "codegen"):
+        for rel in _tracked(folder):
+            if rel.endswith(".py"):
+                installed_py = site / rel if folder == "lfjc" else site / "lfjc" / rel
+                assert installed_py.is_file(), f"{rel} is not in the wheel: list its package in pyproject.toml"
+
     checkout_before = _snapshot(CHECKOUT, skip={".git", ".venv", ".pytest_cache"})
     site_before = _snapshot(site)
 
