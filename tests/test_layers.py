@@ -153,33 +153,34 @@ def _tree(tmp_path, files: dict[str, str]) -> dict[str, set[str]]:
 
 
 def test_the_checker_fails_on_a_bad_tree(tmp_path):
-    """A synthetic tree with an import against the order (three levels deep, inside a function),
-    one from the code generator to the simulation and one cycle: each is reported; the same tree
-    without them is clean."""
+    """A synthetic tree with imports against the order (three levels deep, inside a function), one
+    from the code generator to the simulation and, separately, a cycle: each is reported; the
+    same tree without them is clean."""
     good = {"lfjc/__init__.py": "", "lfjc/core/__init__.py": "", "lfjc/core/config.py": "",
-            "lfjc/sim/__init__.py": "", "lfjc/sim/deep/__init__.py": "",
-            "lfjc/sim/deep/loop.py": "from lfjc.core import config\n",
-            "lfjc/sim/twin.py": "import lfjc.sim.deep.loop\n",
-            "lfjc/studies/__init__.py": "", "lfjc/studies/tune.py": "from lfjc.sim import twin\n",
+            "lfjc/sim/__init__.py": "", "lfjc/sim/loop.py": "from lfjc.core import config\n",
+            "lfjc/sim/twin.py": "import lfjc.sim.loop\n",
+            "lfjc/studies/__init__.py": "", "lfjc/studies/deep/__init__.py": "",
+            "lfjc/studies/deep/tune.py": "from lfjc.sim import twin\n",
             "codegen/__init__.py": "from lfjc.core.config import X\n"}
     g = _tree(tmp_path / "good", good)
-    assert g["lfjc.studies.tune"] == {"lfjc.sim", "lfjc.sim.twin"}  # and lfjc, its own parent: no edge
+    # lfjc, lfjc.studies and lfjc.studies.deep are its own parents: no edges
+    assert g["lfjc.studies.deep.tune"] == {"lfjc.sim", "lfjc.sim.twin"}
     assert violations(g) == [] and cycles(g) == []
 
     bad = dict(good)
-    bad["lfjc/core/config.py"] = "def f():\n    from lfjc.studies.tune import run\n"
-    bad["codegen/__init__.py"] = "import lfjc.sim.deep.loop\n"
+    bad["lfjc/core/config.py"] = "def f():\n    from lfjc.studies.deep.tune import run\n"
+    bad["codegen/__init__.py"] = "import lfjc.sim.loop\n"
     g = _tree(tmp_path / "bad", bad)
     assert violations(g) == [
         "lfjc.codegen (codegen) imports lfjc.sim (simulation)",
-        "lfjc.codegen (codegen) imports lfjc.sim.deep (simulation)",
-        "lfjc.codegen (codegen) imports lfjc.sim.deep.loop (simulation)",
+        "lfjc.codegen (codegen) imports lfjc.sim.loop (simulation)",
         "lfjc.core.config (base) imports lfjc.studies (studies)",
-        "lfjc.core.config (base) imports lfjc.studies.tune (studies)",
+        "lfjc.core.config (base) imports lfjc.studies.deep (studies)",
+        "lfjc.core.config (base) imports lfjc.studies.deep.tune (studies)",
     ]
 
     cyclic = dict(good)  # within one layer: only the cycle check sees it
-    cyclic["lfjc/sim/deep/loop.py"] = "from lfjc.core import config\nfrom lfjc.sim import twin\n"
+    cyclic["lfjc/sim/loop.py"] = "from lfjc.core import config\nfrom lfjc.sim import twin\n"
     g = _tree(tmp_path / "cyclic", cyclic)
     assert violations(g) == []
-    assert cycles(g) == [["lfjc.sim.deep.loop", "lfjc.sim.twin", "lfjc.sim.deep.loop"]]
+    assert cycles(g) == [["lfjc.sim.loop", "lfjc.sim.twin", "lfjc.sim.loop"]]

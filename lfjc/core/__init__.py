@@ -1,1 +1,1 @@
-"""Base layer: where the project's files are, atomic writes, the compile cache, the validated config, the run-log schema."""
+"""The base layer (docs/architecture.md)."""

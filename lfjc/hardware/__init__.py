@@ -1,1 +1,1 @@
-"""The C harness, the STM32F4 board and the Quanser rig."""
+"""The C harness, the board and the rig, io layer (docs/architecture.md)."""

@@ -1,1 +1,1 @@
-"""Reading logs and drawing figures."""
+"""Logs and figures, io layer (docs/architecture.md)."""

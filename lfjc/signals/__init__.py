@@ -1,1 +1,1 @@
-"""The reference and excitation signals (CasADi Functions)."""
+"""The reference and excitation signals, model layer (docs/architecture.md)."""

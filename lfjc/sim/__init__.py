@@ -1,1 +1,1 @@
-"""Simulation layer: the one closed-loop sample and everything that runs it."""
+"""The simulation layer (docs/architecture.md)."""

@@ -1,1 +1,1 @@
-"""The studies: each one's runs, report and figures."""
+"""The studies layer (docs/architecture.md)."""
