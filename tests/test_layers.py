@@ -1,8 +1,10 @@
 """The import graph reads as the pipeline (docs/architecture.md).
 
-Every import of every module of the package (module level and inside functions, parsed with
-``ast``) must go to the module's own layer or a lower one, the code generator must not import
-the simulator, and the graph has no cycle. A new module must be given a layer here.
+Every import of every module of the package, subpackages walked recursively (module level and
+inside functions, parsed with ``ast``; importing ``a.b.c`` counts ``a`` and ``a.b`` too, whose
+``__init__`` runs first) must go to the module's own layer or a lower one, the code generator
+must not import the simulator, and the graph has no cycle. A layer is given by folder
+(``lfjc.sim.*``): a new module in a folder has its layer, a new folder must be given one here.
 """
 
 from __future__ import annotations
