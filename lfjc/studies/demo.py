@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import json
 import subprocess
-import sys
 from pathlib import Path
 
 from lfjc.core.atomic import write_text_atomic
@@ -105,7 +104,3 @@ def run_demo(out: Path, config=None, say=print) -> int:
     say(f"report: {out / 'report.md'}")
     say(f"figures: {study}/fig4_square.png, fig5_sine.png, fig6_voltage.png, fig_tradeoff.png")
     return 0
-
-
-if __name__ == "__main__":
-    sys.exit(run_demo(Path(sys.argv[1]) if len(sys.argv) > 1 else Path("out/demo")))
