@@ -326,7 +326,7 @@ int lfjc_reference(int shape, lfjc_real t, lfjc_real frequency, lfjc_real amplit
 # --- the virtual cart's encoder and DAC ----------------------------------------------------
 
 def sensor_header() -> str:
-    return f"""{_note("the virtual cart's encoder and DAC (lfjc/model/sensor.py)")}
+    return f"""{_note("the virtual cart's encoder and DAC (model/sensor.py)")}
 #ifndef LFJC_SENSOR_H
 #define LFJC_SENSOR_H
 
