@@ -923,6 +923,14 @@ def cmd_tune(args) -> int:
     cfg = _load(args)
     _required(args, "save_config", "--save-config")
     out = _check_out_path(args.save_config, "--save-config", TOML)
+    scenario_list = args.scenario_or_reference or []  # --scenario is repeatable for --margin-constraints
+    if args.margin_constraints:
+        return _tune_margin_constraints(args, cfg, out, scenario_list)
+    if args.max_wall is not None:
+        raise UsageError("--max-wall applies only with --margin-constraints")
+    if len(scenario_list) > 1:
+        raise UsageError("--scenario given more than once: only --margin-constraints takes several")
+    args.scenario_or_reference = scenario_list[0] if scenario_list else None
     if args.scenario_or_reference is not None:  # --scenario FILE; --scenario square|sine|both is the old --reference
         if args.scenario_or_reference in ("square", "sine", "both"):
             _DEPRECATED.append(f"lfjc: --scenario {args.scenario_or_reference} is deprecated, use --reference "
@@ -1012,6 +1020,56 @@ def _tune_margins(args, cfg, out) -> int:
           f"{r['wall_s']:.1f} s); worst of {plants + 1} plants, rig loop with 1 sample of delay: "
           f"DM {w['delay_margin_samples']:.3g} samples, GM up {w['gain_margin_up_db']:.3g} dB, "
           f"GM down {w['gain_margin_down_db']:.3g} dB, modulus margin {w['modulus_margin']:.4f}; wrote {out}")
+    return 0
+
+
+def _tune_margin_constraints(args, cfg, out, scenario_files) -> int:
+    """``lfjc tune --margin-constraints``: the robust tuner of docs/tuning.md, section 9."""
+    from lfjc.atomic import write_text_atomic
+    from lfjc.config import parse_config
+    from lfjc.robust_tune import robust_tune
+    from lfjc.tune import TuneError
+    if args.margins or args.path != "ideal" or args.plant_scenario or args.twin or args.bound or args.rms_limit:
+        raise UsageError("--margin-constraints does not take --margins, --sensor twin, --twin, --plant-scenario, "
+                         "--bound or --rms-limit")
+    if args.robust < 0:
+        raise UsageError(f"--robust must be >= 0, got {args.robust}")
+    scenarios = []
+    for f in scenario_files:
+        if f in ("square", "sine", "both"):
+            raise UsageError(f"--scenario {f}: with --margin-constraints --scenario is a scenario FILE "
+                             "(use --reference for the reference)")
+        scenarios.append(_scenario_arg(f))
+    try:
+        r = robust_tune(cfg, args.controller, n=args.robust or 8, seed=args.seed, scenarios=scenarios,
+                        reference=args.scenario, w_xc=args.weight_xc, max_iter=args.max_iter,
+                        max_wall_s=110.0 if args.max_wall is None else args.max_wall, duration=args.duration,
+                        verbose=args.verbose, progress=None if (args.quiet or args.verbose) else _tune_progress)
+    except TuneError as exc:
+        raise UsageError(str(exc)) from None
+    parse_config(r.config_text, str(out))  # the output must load before it is written
+    write_text_atomic(out, r.config_text)
+    w = r.worst
+    if args.json:
+        print(json.dumps({
+            "controller": r.controller, "out": str(out), "status": r.status, "success": r.success,
+            "iterations": r.iterations, "wall_s": r.wall_s, "cost0": r.cost0, "cost": r.cost,
+            "factors": dict(zip(r.names, r.factors.tolist())),
+            "tuned": {k: [a, b] for k, a, b in zip(r.keys, r.values0.tolist(), r.values.tolist())},
+            "metrics0": r.metrics0, "metrics": r.metrics, "worst0": r.worst0, "worst": w,
+            "grid_min_abs_1_plus_L": r.min_mod1, "grid_min_abs_2_plus_L": r.min_mod2, "backoff": r.backoff,
+            "samples": r.n_samples, "rejected_trial_points": r.rejected, "evaluations": r.evaluations,
+            "settings": r.settings}, sort_keys=True, default=lambda v: None))
+        return 0
+    fmt = lambda v: "n/a" if v is None else f"{v:.3g}"  # noqa: E731
+    print(f"{r.controller}: IPOPT {r.status} after {r.iterations} iterations, {r.wall_s:.1f} s; cost "
+          f"{r.cost0:.6g} -> {r.cost:.6g} over {r.n_samples} samples; back-off {r.backoff:.3g}; wrote {out}")
+    for k, a, b in zip(r.keys, r.values0, r.values):
+        print(f"  {k:<24} {a:>12.6g} -> {b:<12.6g}")
+    print(f"  worst of {r.n_samples} samples, rig loop with 1 sample of delay: DM {fmt(w['delay_margin_samples'])} "
+          f"samples, GM up {fmt(w['gain_margin_up_db'])} dB, GM down {fmt(w['gain_margin_down_db'])} dB, "
+          f"modulus margin {w['modulus_margin']:.4f}, spectral radius {w['spectral_radius']:.5f}; "
+          f"targets {'met' if w['met'] else 'NOT met'}")
     return 0
 
 
@@ -1262,8 +1320,9 @@ def build_parser() -> argparse.ArgumentParser:
     tu.add_argument("--controller", choices=CONTROLLERS, required=True)
     tu.add_argument("--reference", dest="scenario", choices=("square", "sine", "both"), default="both",
                     help="reference(s) of the cost (default both)")
-    tu.add_argument("--scenario", dest="scenario_or_reference", metavar="FILE",
-                    help="with --sensor twin: plant scenario TOML for the differentiable twin")
+    tu.add_argument("--scenario", dest="scenario_or_reference", metavar="FILE", action="append",
+                    help="with --sensor twin: plant scenario TOML for the differentiable twin; with "
+                         "--margin-constraints: repeatable, the scenarios the samples run in turn")
     tu.add_argument("--robust", type=int, default=0, metavar="N",
                     help="mean cost over N plants from the +/-20%% box on K_s, m_jc, B_eq, B_eqjc")
     tu.add_argument("--seed", type=int, default=0, help="seed of the --robust plants (default 0)")
@@ -1295,6 +1354,12 @@ def build_parser() -> argparse.ArgumentParser:
     tu.add_argument("--margins", action="store_true",
                     help="instead of IPOPT: the largest bandwidth scale meeting the margin targets in the rig "
                          "loop with one sample of delay, on the nominal and --robust N plants (default 8)")
+    tu.add_argument("--margin-constraints", action="store_true",
+                    help="robust tuner: ITAE over the nominal and --robust N plants (default 8) and the "
+                         "--scenario files, with |1+L| >= 0.5 and |2+L| >= 0.5 of the rig loop with one "
+                         "sample of delay as constraints, then a margin check and back-off")
+    tu.add_argument("--max-wall", type=_positive_float("--max-wall"), metavar="S",
+                    help="with --margin-constraints: IPOPT wall-time budget (default 110 s)")
     tu.set_defaults(func=cmd_tune)
 
     tc2 = sub.add_parser("tuned-compare", help="each controller from its own tuned config, through lfjc compare "

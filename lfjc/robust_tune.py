@@ -466,6 +466,10 @@ def robust_tune(cfg, controller: str, n: int = 8, seed: int = 0, scenarios=(), r
                 hi = mid
         t_back, worst = lo, w_lo
         y_opt = lo * y_opt
+    if not worst["met"]:
+        raise TuneError(f"infeasible: neither the start nor the tuned {controller} gains meet the margin targets "
+                        f"on all {len(pcs)} samples (worst modulus margin {worst['modulus_margin']:.4f} at the "
+                        f"result, {worst0['modulus_margin']:.4f} at the start)")
     c1 = float(objective.cost_rho(y_opt)[0])
     G1 = np.array(g_fun(y_opt)).ravel().reshape(2, -1)
 

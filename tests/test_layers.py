@@ -23,7 +23,7 @@ LAYERS = [
     ("codegen", ["lfjc.codegen", "lfjc.codegen.*"]),
     ("io", ["lfjc.logs", "lfjc.plots", "lfjc.harness", "lfjc.board", "lfjc.rig"]),
     ("studies", ["lfjc.compare", "lfjc.twin_compare", "lfjc.montecarlo", "lfjc.tune", "lfjc.sensitivity",
-                 "lfjc.identify", "lfjc.margins", "lfjc.paper_conditions", "lfjc.ablation", "lfjc.agdi_tuning", "lfjc.pil",
+                 "lfjc.identify", "lfjc.margins", "lfjc.robust_tune", "lfjc.paper_conditions", "lfjc.ablation", "lfjc.agdi_tuning", "lfjc.pil",
                  "lfjc.demo"]),
     ("cli", ["lfjc.cli"]),
 ]
