@@ -498,7 +498,8 @@ def robust_tune(cfg, controller: str, n: int = 8, seed: int = 0, scenarios=(), r
         wall_s=time.perf_counter() - t_start, metrics0=metrics(y0), metrics=metrics(y_opt),
         min_mod1=float(G1[0].min()), min_mod2=float(G1[1].min()), worst=worst, worst0=worst0,
         backoff=t_back, n_samples=n_all, rejected=objective.rejected,
-        settings={"robust": n, "seed": seed, "scenarios": [s.name for s in scenarios], "reference": reference,
+        settings={"robust": n, "seed": seed, "scenarios": [s.name for s in scenarios],
+                  "scenario_files": [s.path for s in scenarios], "reference": reference,
                   "w_xc": w_xc, "max_iter": max_iter, "max_wall_s": max_wall_s, "duration_s": T_h,
                   "modulus": modulus, "grid_modulus": m_grid, "n_freq": n_freq, "box": box,
                   "margin_loop": {"sensor": MARGIN_SENSOR, "delay": MARGIN_DELAY}, "nlp_wall_s": nlp_s,
@@ -510,7 +511,7 @@ def robust_tune(cfg, controller: str, n: int = 8, seed: int = 0, scenarios=(), r
 
 def _header(r: RobustResult) -> str:
     s = r.settings
-    scen = "".join(f" --scenario {n}" for n in s["scenarios"])
+    scen = "".join(f" --scenario {f}" for f in s["scenario_files"])
     w = r.worst
     fmt = lambda v: "n/a" if v is None else ("inf" if v == math.inf else f"{v:.4g}")  # noqa: E731
     lines = [
