@@ -1051,12 +1051,14 @@ def _tune_margin_constraints(args, cfg, out, scenario_files) -> int:
     write_text_atomic(out, r.config_text)
     w = r.worst
     if args.json:
+        def finite(d):  # unbounded margins as null, the convention of `lfjc margins --json`
+            return {k: (None if isinstance(v, float) and math.isinf(v) else v) for k, v in d.items()}
         print(json.dumps({
             "controller": r.controller, "out": str(out), "status": r.status, "success": r.success,
             "iterations": r.iterations, "wall_s": r.wall_s, "cost0": r.cost0, "cost": r.cost,
             "factors": dict(zip(r.names, r.factors.tolist())),
             "tuned": {k: [a, b] for k, a, b in zip(r.keys, r.values0.tolist(), r.values.tolist())},
-            "metrics0": r.metrics0, "metrics": r.metrics, "worst0": r.worst0, "worst": w,
+            "metrics0": r.metrics0, "metrics": r.metrics, "worst0": finite(r.worst0), "worst": finite(w),
             "grid_min_abs_1_plus_L": r.min_mod1, "grid_min_abs_2_plus_L": r.min_mod2, "backoff": r.backoff,
             "samples": r.n_samples, "rejected_trial_points": r.rejected, "evaluations": r.evaluations,
             "settings": r.settings}, sort_keys=True, default=lambda v: None))

@@ -31,7 +31,7 @@ def test_symbolic_modulus_equals_lfjc_margins(cfg, name):
     """|1 + L| and |2 + L| of the CasADi expression, at gains away from the config's (the
     shape factors change every tuned gain), equal build_loop's frequency response of the
     controller built from the changed config, around two sampled plants; and the minimum
-    over a dense grid is lfjc.margins' modulus margin."""
+    on a fine grid around lfjc.margins' modulus-margin frequency is its modulus margin."""
     law = build_controller(name, cfg)
     shape = shape_parameterization(cfg, law)
     factors = np.linspace(0.8, 1.25, len(shape.names))
@@ -47,9 +47,11 @@ def test_symbolic_modulus_equals_lfjc_margins(cfg, name):
         Lw = loop.response(w)
         np.testing.assert_allclose(m1[:, i], np.abs(1 + Lw), rtol=1e-9)
         np.testing.assert_allclose(m2[:, i], np.abs(2 + Lw), rtol=1e-9)
-        dense = frequency_grid(cfg.sampling.T_s, 3000)
-        mm = float(np.array(modulus_function(cfg, law, [pc], dense)(p)[0]).min())
-        assert mm == pytest.approx(margins(loop)["modulus_margin"], abs=2e-4)
+        m = margins(loop)
+        fine = 2 * np.pi * m["modulus_margin_hz"] * np.linspace(0.8, 1.2, 401)
+        fine = fine[fine <= np.pi / cfg.sampling.T_s]
+        mm = float(np.array(modulus_function(cfg, law, [pc], fine)(p)[0]).min())
+        assert mm == pytest.approx(m["modulus_margin"], abs=1e-5)
     radii = RigLoopStability(cfg, law, pcs).radii(p)
     np.testing.assert_allclose(radii, [build_loop(config_of(pc, shape, factors), law_t, "rig", 1).spectral_radius()
                                        for pc in pcs], rtol=1e-10)
@@ -117,7 +119,7 @@ def test_cli_writes_the_tuned_config(tmp_path, capsys):
                "--max-iter", "2", "--scenario", "configs/scenarios/delay1.toml", "--save-config", str(out),
                "--json"])
     assert rc == 0, capsys.readouterr().err
-    r = json.loads(capsys.readouterr().out)
+    r = json.loads(capsys.readouterr().out, parse_constant=lambda c: pytest.fail(f"non-JSON constant {c}"))
     assert r["worst"]["met"] and r["samples"] == 2 and r["settings"]["scenarios"] == ["delay1"]
     c = load_config(out)
     assert c.lqr.position_budget == pytest.approx(r["tuned"]["lqr.position_budget"][1])
