@@ -454,7 +454,8 @@ class RigParams:
     dac_bits: int = bounded_int("bits", 8, 24, "control-board DACs have 8 to 24 bits", "the board's analog output resolution")
     dac_range: float = bounded("V", 1.0, 50.0, "not a control board's analog output", "the board's analog output range, +/-")
     card_options: str = flag("hil_set_card_specific_options string (\"\" for none)")
-    io_mode: str = choice("split", "read_write", doc="split read/write calls, or one hil_read_write per sample")
+    io_mode: str = choice("split", "read_write", "board_clocked",
+                          doc="split read/write calls, one hil_read_write per sample, or a task on the board's clock")
     estop_line: int = bounded_int("-", -1, 63, "a digital input line, or -1 for none", "limit switch / E-stop input")
     estop_active_level: int = bounded_int("-", 0, 1, "a line level", "level of estop_line that means stop")
     rms_limit: float = bounded("V", 0.0, 24.0, "0 (off) up to the largest voltage limit", "RMS motor voltage limit")

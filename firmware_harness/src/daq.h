@@ -74,6 +74,14 @@ typedef struct daq_ops {
     /* Called from a fatal-signal handler: one 0 V write with nothing allocated or locked
      * by the harness itself. Best effort; the board watchdog covers a failure. */
     void (*emergency_zero)(daq_handle *h);
+    /* 1 when read_encoders blocks until the device's own clock takes the next sample (a
+     * board-clocked task): the device paces the loop, which then must not sleep as well.
+     * NULL or 0: the host paces (rt.h). */
+    int (*paced_by_device)(daq_handle *h);
+    /* With paced_by_device: samples the device took that were lost (overwritten before they
+     * were read) between the previous read and the last one; 0 when on time. The loop
+     * counts them as skipped periods (the overrun policy). */
+    long (*missed_samples)(daq_handle *h);
 } daq_ops;
 
 /* Registry lookup result. */

@@ -18,7 +18,35 @@
  * cycle while reading this one: write_volts only stores the command, so every command
  * reaches the output exactly one sample after the reading it was computed from
  * (deterministic delay, one USB transaction). The stop's 0 V is then written by close(),
- * which the harness calls right after the loop. */
+ * which the harness calls right after the loop.
+ *
+ * "board_clocked": the loop runs on the board's clock as QUARC's HIL Read Write Timebase
+ * does. open() creates a reader-writer task (hil_task_create_reader_writer: encoder
+ * channels and the E-stop line in, the motor's analog output out; SDK hil.h signature
+ * hil_task_create_reader_writer(card, samples_in_buffer, ai[], n, enc[], n, din[], n,
+ * other[], n, ao[], n, pwm[], n, dout[], n, other_out[], n, &task)); the first read starts
+ * it on HARDWARE_CLOCK_0 (= 0 in hil.h's t_clock) at 1/T_s for an unbounded number of
+ * samples (hil_task_start(task, clock, frequency, num_samples); the documentation's
+ * INFINITE, passed as (t_uint32)-1 as in public HIL C examples). Each read is one
+ * hil_task_read_write(task, 1, ...): it puts this sample's command into the task's output
+ * buffer, then blocks until the board has taken the next sample (Quanser's
+ * hil_task_read_write page: "calling this function synchronizes the caller to that
+ * sampling rate"); each sampling instant the board reads the inputs, then writes the
+ * output buffer to the outputs (Quanser's "Reader-Writer Tasks" page), so the command
+ * of sample k-1 reaches the output at sample k, as in read_write. The device paces the
+ * loop (paced_by_device). The task buffer holds one sample, in
+ * BUFFER_MODE_OVERWRITE_ON_OVERFLOW (hil_task_set_buffer_overflow_mode: "old samples in
+ * the buffer are discarded to make room for new samples ... only the more recent samples
+ * will be read"): a late loop reads the newest sample, never a backlog, and the growth of
+ * hil_task_get_buffer_overflows ("the number of buffer overflows that have occurred since
+ * the task was started") is reported as missed samples, which the loop's overrun policy
+ * counts. The documentation found does not say whether that count includes output-side
+ * overflows; if it does, a late cycle is counted twice (the policy stops earlier, not
+ * later). A card that refuses the overwrite mode keeps the default
+ * BUFFER_MODE_ERROR_ON_OVERFLOW: the first overrun then fails the read with
+ * QERR_BUFFER_OVERFLOW and the run stops (daq_read_error) at 0 V. close() stops and
+ * deletes the task (hil_task_stop, hil_task_delete) before the 0 V hil_write_analog, on
+ * every exit path; the fatal-signal path stops the task before its 0 V write. */
 #define _POSIX_C_SOURCE 200809L
 #include "daq.h"
 
@@ -39,6 +67,10 @@ static const char *const quanser_boards[] = {"q2_usb", "q8_usb", "qpid_e", NULL}
 
 struct daq_handle {
     t_card card;
+    t_task task;      /* board_clocked: the reader-writer task, NULL otherwise */
+    int task_started;
+    long task_overflows; /* hil_task_get_buffer_overflows at the last read */
+    long missed;         /* samples lost before the last read */
     rig_profile rig;
     int have_profile;
     t_uint32 enc_ch[2];
@@ -77,6 +109,13 @@ static int qh_write(daq_handle *h, double motor_volts)
 static void qh_shutdown(daq_handle *h)
 {
     open_handle = NULL;
+    /* The task writes the motor's channel while it runs: stop and delete it first, then
+     * the 0 V write reaches the output. */
+    if (h->task != NULL) {
+        (void)hil_task_stop(h->task);
+        (void)hil_task_delete(h->task);
+        h->task = NULL;
+    }
     if (qh_write(h, 0.0) >= 0)
         (void)hil_watchdog_stop(h->card);
     (void)hil_close(h->card);
@@ -141,6 +180,20 @@ static int qh_open(const daq_config *cfg, daq_handle **out)
         free(h);
         return r;
     }
+    if (h->rig.io_mode == RIG_IO_BOARD_CLOCKED) {
+        const t_uint32 n_din = h->rig.estop_line >= 0 ? 1u : 0u;
+        /* One sample of buffer: a late loop must read the newest sample, not catch up. */
+        r = hil_task_create_reader_writer(h->card, 1, NULL, 0, h->enc_ch, 2, h->estop_ch, n_din, NULL, 0,
+                                          h->motor_ch, 1, NULL, 0, NULL, 0, NULL, 0, &h->task);
+        if (r < 0) {
+            h->task = NULL;
+            qh_shutdown(h);
+            free(h);
+            return r;
+        }
+        /* "if the card supports it": otherwise the default mode stays (see above). */
+        (void)hil_task_set_buffer_overflow_mode(h->task, BUFFER_MODE_OVERWRITE_ON_OVERFLOW);
+    }
     h->expiration_volts = 0.0;
     h->pending_volts = 0.0;
     open_handle = h;
@@ -161,7 +214,26 @@ static int qh_read_encoders(daq_handle *h, int32_t counts[2])
     t_boolean line[1] = {0};
     const t_uint32 n_din = h->rig.estop_line >= 0 ? 1u : 0u;
     t_error r;
-    if (h->rig.io_mode == RIG_IO_READ_WRITE) {
+    if (h->rig.io_mode == RIG_IO_BOARD_CLOCKED) {
+        t_double v[1];
+        t_int n;
+        v[0] = dac_volts(h, h->pending_volts);
+        if (!h->task_started) {
+            r = hil_task_start(h->task, HARDWARE_CLOCK_0, 1.0 / (double)LFJC_T_S, (t_uint32)-1);
+            if (r < 0)
+                return r;
+            h->task_started = 1;
+            h->task_overflows = 0; /* counted from the start */
+        }
+        r = hil_task_read_write(h->task, 1, NULL, raw, line, NULL, v, NULL, NULL, NULL);
+        if (r < 0)
+            return r;
+        n = hil_task_get_buffer_overflows(h->task);
+        if (n < 0)
+            return n;
+        h->missed = (long)n - h->task_overflows;
+        h->task_overflows = (long)n;
+    } else if (h->rig.io_mode == RIG_IO_READ_WRITE) {
         t_double v[1];
         v[0] = dac_volts(h, h->pending_volts);
         r = hil_read_write(h->card, NULL, 0, h->enc_ch, 2, h->estop_ch, n_din, NULL, 0,
@@ -187,6 +259,13 @@ static int qh_write_volts(daq_handle *h, double volts)
     if (h->expired) {
         if (volts != 0.0)
             return QH_ERR_EXPIRED;
+        /* A task stopped by the expiry is stopped for good (it owns the motor's channel);
+         * the next read starts it again ("a task that has been stopped may be started
+         * again", Quanser's task documentation). */
+        if (h->task != NULL && h->task_started) {
+            (void)hil_task_stop(h->task);
+            h->task_started = 0;
+        }
         if ((r = hil_watchdog_clear(h->card)) < 0 && r != -QERR_HIL_WATCHDOG_CLEAR)
             return r;
         h->expired = 0;
@@ -194,8 +273,8 @@ static int qh_write_volts(daq_handle *h, double volts)
         h->pending_volts = 0.0;
         return r < 0 ? r : 0;
     }
-    if (h->rig.io_mode == RIG_IO_READ_WRITE) {
-        h->pending_volts = volts; /* the next hil_read_write writes it */
+    if (h->rig.io_mode == RIG_IO_READ_WRITE || h->rig.io_mode == RIG_IO_BOARD_CLOCKED) {
+        h->pending_volts = volts; /* the next hil_read_write / hil_task_read_write writes it */
         return 0;
     }
     r = qh_write(h, volts);
@@ -269,8 +348,21 @@ static void qh_emergency_zero(daq_handle *h)
     t_double v[1] = {0.0};
     if (h == NULL)
         h = open_handle;
-    if (h != NULL)
-        (void)hil_write_analog(h->card, h->motor_ch, 1, v);
+    if (h == NULL)
+        return;
+    if (h->task != NULL)
+        (void)hil_task_stop(h->task); /* the task owns the channel while it runs */
+    (void)hil_write_analog(h->card, h->motor_ch, 1, v);
+}
+
+static int qh_paced_by_device(daq_handle *h)
+{
+    return h->rig.io_mode == RIG_IO_BOARD_CLOCKED;
+}
+
+static long qh_missed_samples(daq_handle *h)
+{
+    return h->missed;
 }
 
 const daq_ops daq_quanser_ops = {
@@ -288,4 +380,6 @@ const daq_ops daq_quanser_ops = {
     qh_describe_error,
     qh_estop_tripped,
     qh_emergency_zero,
+    qh_paced_by_device,
+    qh_missed_samples,
 };

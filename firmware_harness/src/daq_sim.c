@@ -315,4 +315,6 @@ const daq_ops daq_sim_ops = {
     sim_describe_error,
     NULL, /* estop_tripped: the virtual cart has no switches */
     NULL, /* emergency_zero: a dead process stops the virtual cart too */
+    NULL, /* paced_by_device: the host paces the virtual cart */
+    NULL,
 };

@@ -71,7 +71,7 @@ void loop_run(const loop_config *c, loop_result *res)
     long long t0, t_io = 0;
     long k, late = 0;
     double latency_us = NAN, latency_max = 0.0;
-    int rc, sig;
+    int rc, sig, device_paced;
 
     memset(res, 0, sizeof *res);
     memset(latency_hist, 0, sizeof latency_hist); /* also pre-faults it */
@@ -86,10 +86,15 @@ void loop_run(const loop_config *c, loop_result *res)
         res->daq_err = rc;
     }
 
+    /* A device that paces itself (a board-clocked task: each read blocks until the board
+     * takes the next sample) is not paced by the host as well: no sleep, and the overruns
+     * are the samples the device reports lost (missed_samples), not late wake-ups. */
+    device_paced = c->paced && ops->paced_by_device != NULL && ops->paced_by_device(c->daq) &&
+                   ops->missed_samples != NULL;
     t0 = rt_now_ns();
-    rt_period_start(&per, c->period_ns, c->paced);
+    rt_period_start(&per, c->period_ns, c->paced && !device_paced);
     for (k = 0; cause == FW_RUNNING && k < c->n_steps; k++) {
-        const double t = (double)k * c->T_s;
+        double t = (double)k * c->T_s;
         lfjc_ref r;
         lfjc_meas y;
         double pos_m[2];               /* DAQ side: double whatever the precision */
@@ -137,6 +142,33 @@ void loop_run(const loop_config *c, loop_result *res)
             res->daq_err = rc;
             res->stop_step = k;
             break;
+        }
+        if (device_paced) {
+            /* The read returned when the board took the sample: the read-compute-write
+             * time starts here. Samples lost before it are the periods this loop missed:
+             * the same overrun policy as host pacing, with the skip known at the read. */
+            const long missed = k > 0 ? ops->missed_samples(c->daq) : 0;
+            t_io = rt_now_ns();
+            late = 0;
+            if (missed <= 0) {
+                per.consecutive = 0;
+            } else if (missed > c->n_steps - 1 - k) {
+                break; /* the sample read is past the run's end: the run is complete */
+            } else {
+                per.overruns++;
+                per.consecutive++;
+                per.skipped += missed;
+                if ((c->max_consecutive_overruns > 0 && per.consecutive >= c->max_consecutive_overruns) ||
+                    (c->max_overruns > 0 && per.overruns >= c->max_overruns)) {
+                    cause = FW_OVERRUN;
+                    res->stop_step = k;
+                    break;
+                }
+                sup_note_skipped(&sup, missed);
+                late = missed;
+                k += missed;
+                t = (double)k * c->T_s;
+            }
         }
         if (ops->tap_positions != NULL)
             ops->tap_positions(c->daq, k, pos_m);

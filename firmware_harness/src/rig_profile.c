@@ -137,8 +137,10 @@ static int set_key(rig_profile *p, const char *k, const char *v, const char **wh
             p->io_mode = RIG_IO_SPLIT;
         else if (strcmp(v, "read_write") == 0)
             p->io_mode = RIG_IO_READ_WRITE;
+        else if (strcmp(v, "board_clocked") == 0)
+            p->io_mode = RIG_IO_BOARD_CLOCKED;
         else
-            return *why = "is not split or read_write", -1;
+            return *why = "is not split, read_write or board_clocked", -1;
     } else if (strcmp(k, "estop_line") == 0) {
         if (parse_long(v, -1, 63, &l) != 0)
             return *why = "is not a digital line 0..63 (or -1 for none)", -1;

@@ -13,8 +13,12 @@
 typedef enum {
     RIG_IO_SPLIT = 0,   /* hil_read_encoder, then hil_write_analog: the command of sample k
                          * is written at sample k, after its computation */
-    RIG_IO_READ_WRITE   /* one hil_read_write per sample: it writes the command of sample k-1
+    RIG_IO_READ_WRITE,  /* one hil_read_write per sample: it writes the command of sample k-1
                          * while reading sample k, so exactly one sample of delay */
+    RIG_IO_BOARD_CLOCKED /* a reader-writer task on the board's HARDWARE_CLOCK_0 at 1/T_s: one
+                          * hil_task_read_write per sample, which blocks until the board takes
+                          * the sample (the board paces the loop, not the host); the command of
+                          * sample k-1 goes out at sample k, as in read_write */
 } rig_io_mode;
 
 typedef struct rig_profile {

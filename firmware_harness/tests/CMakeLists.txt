@@ -56,11 +56,13 @@ target_link_libraries(test_controller_fault PRIVATE lfjc_fw_core) # lfjc_api.h: 
 lfjc_program_test(test_sigterm $<TARGET_FILE:lfjc_fw> ${LFJC_TEST_TMP} $<TARGET_FILE:lfjc_fw_hil_double>)
 lfjc_program_test(test_paced $<TARGET_FILE:lfjc_fw> ${LFJC_TEST_TMP})
 lfjc_program_test(test_quanser_run $<TARGET_FILE:lfjc_fw_hil_double> ${LFJC_TEST_TMP})
+lfjc_program_test(test_board_clocked $<TARGET_FILE:lfjc_fw_hil_double> ${LFJC_TEST_TMP})
+target_link_libraries(test_board_clocked PRIVATE lfjc_fw_core) # lfjc_api.h: T_s
 if(NOT LFJC_HAVE_QUANSER)
   lfjc_program_test(test_no_quanser $<TARGET_FILE:lfjc_fw> ${LFJC_TEST_TMP})
 endif()
 # Paced tests measure timing: keep them off each other's cores.
-set_tests_properties(test_sigterm test_paced test_quanser_run PROPERTIES RUN_SERIAL TRUE)
+set_tests_properties(test_sigterm test_paced test_quanser_run test_board_clocked PROPERTIES RUN_SERIAL TRUE)
 lfjc_program_test(test_rig_check $<TARGET_FILE:lfjc_fw_hil_double> ${LFJC_TEST_TMP})
 target_link_libraries(test_rig_check PRIVATE lfjc_fw_core) # lfjc_api.h
 set_tests_properties(test_rig_check PROPERTIES RUN_SERIAL TRUE)

@@ -8,6 +8,24 @@
 #include <stddef.h>
 
 typedef struct tag_card *t_card;
+typedef struct tag_task *t_task;
+
+/* As in the SDK's hil.h: SYSTEM_CLOCK_n < 0, HARDWARE_CLOCK_n = n (only what is used). */
+typedef enum tag_clock {
+    SYSTEM_CLOCK_1 = -1,
+    HARDWARE_CLOCK_0 = 0,
+    HARDWARE_CLOCK_1 = 1
+} t_clock;
+
+/* As in the SDK's hil.h (hil_task_set_buffer_overflow_mode). */
+typedef enum tag_buffer_overflow_mode {
+    BUFFER_MODE_ERROR_ON_OVERFLOW,
+    BUFFER_MODE_OVERWRITE_ON_OVERFLOW,
+    BUFFER_MODE_DISCARD_ON_OVERFLOW,
+    BUFFER_MODE_WAIT_ON_OVERFLOW,
+    BUFFER_MODE_SYNCHRONIZE,
+    NUMBER_OF_BUFFER_OVERFLOW_MODES
+} t_buffer_overflow_mode;
 
 typedef enum tag_encoder_quadrature_mode {
     ENCODER_QUADRATURE_NONE = 0,
@@ -53,4 +71,25 @@ t_error hil_read_write(t_card card,
                        t_boolean digital_input_buffer[], t_double other_input_buffer[],
                        const t_double analog_output_buffer[], const t_double pwm_output_buffer[],
                        const t_boolean digital_output_buffer[], const t_double other_output_buffer[]);
+/* Task (board-clocked) I/O: the SDK's signatures. */
+t_error hil_task_create_reader_writer(t_card card, t_uint32 samples_in_buffer,
+                                      const t_uint32 analog_input_channels[], t_uint32 num_analog_input_channels,
+                                      const t_uint32 encoder_input_channels[], t_uint32 num_encoder_input_channels,
+                                      const t_uint32 digital_input_lines[], t_uint32 num_digital_input_lines,
+                                      const t_uint32 other_input_channels[], t_uint32 num_other_input_channels,
+                                      const t_uint32 analog_output_channels[], t_uint32 num_analog_output_channels,
+                                      const t_uint32 pwm_output_channels[], t_uint32 num_pwm_output_channels,
+                                      const t_uint32 digital_output_lines[], t_uint32 num_digital_output_lines,
+                                      const t_uint32 other_output_channels[], t_uint32 num_other_output_channels,
+                                      t_task *task);
+t_error hil_task_set_buffer_overflow_mode(t_task task, t_buffer_overflow_mode mode);
+t_int hil_task_get_buffer_overflows(t_task task);
+t_error hil_task_start(t_task task, t_clock clock, t_double frequency, t_uint32 num_samples);
+t_error hil_task_read_write(t_task task, t_uint32 num_samples,
+                            t_double analog_input_buffer[], t_int32 encoder_input_buffer[],
+                            t_boolean digital_input_buffer[], t_double other_input_buffer[],
+                            const t_double analog_output_buffer[], const t_double pwm_output_buffer[],
+                            const t_boolean digital_output_buffer[], const t_double other_output_buffer[]);
+t_error hil_task_stop(t_task task);
+t_error hil_task_delete(t_task task);
 #endif

@@ -26,6 +26,14 @@ struct tag_card {
 
 static struct tag_card the_card;
 
+#define HTD_TASK_MAX_BUFFER 64
+
+struct tag_task {
+    int exists, running;
+};
+
+static struct tag_task the_task;
+
 static struct {
     unsigned char func[HTD_MAX_RECORD];
     double arg[HTD_MAX_RECORD];
@@ -54,6 +62,20 @@ static struct {
     int crashed;
     double end_stop;
     unsigned long rng;
+    long late_from;
+    /* board-clocked task */
+    t_uint32 task_enc[2], task_n_enc, task_din[1], task_n_din, task_n_ao, task_buffer;
+    int task_clock, task_mode;
+    double task_frequency;
+    long long task_start_ns, task_period_ns;
+    long task_next_tick;      /* index of the next sample the board takes */
+    long task_overflows;
+    int task_overflow_error;  /* error mode: the next read fails */
+    int32_t task_ring_enc[HTD_TASK_MAX_BUFFER][2];
+    t_boolean task_ring_din[HTD_TASK_MAX_BUFFER];
+    long task_ring_head, task_ring_n;
+    int task_out_pending;
+    double task_out;
 } td;
 
 static const char *const names[HTD_N_FUNCS] = {
@@ -61,7 +83,9 @@ static const char *const names[HTD_N_FUNCS] = {
     "hil_set_analog_output_ranges", "hil_read_encoder", "hil_write_analog",
     "hil_watchdog_set_analog_expiration_state", "hil_watchdog_start", "hil_watchdog_reload",
     "hil_watchdog_stop", "hil_watchdog_clear", "hil_set_card_specific_options", "hil_read",
-    "hil_read_write"};
+    "hil_read_write", "hil_task_create_reader_writer", "hil_task_set_buffer_overflow_mode",
+    "hil_task_get_buffer_overflows", "hil_task_start", "hil_task_read_write", "hil_task_stop",
+    "hil_task_delete"};
 
 void htd_reset(void)
 {
@@ -80,6 +104,7 @@ void htd_reset(void)
     td.crash_at = -1;
     td.rng = 12345u;
     the_card.open = 0;
+    the_task.exists = the_task.running = 0;
 }
 
 static long long now_ns(void)
@@ -110,6 +135,7 @@ void htd_set_rig(const char *spec)
         else if (strcmp(tok, "estop_at") == 0) td.estop_at = atol(v);
         else if (strcmp(tok, "crash_at") == 0) td.crash_at = atol(v);
         else if (strcmp(tok, "end_stop") == 0) td.end_stop = atof(v);
+        else if (strcmp(tok, "late_from") == 0) td.late_from = atol(v);
         else if (strcmp(tok, "start_velocity") == 0) td.x[2] = td.x[3] = (lfjc_real)atof(v);
         else if (strcmp(tok, "start_counts") == 0) {
             const char *colon = strchr(v, ':');
@@ -192,6 +218,11 @@ int htd_card_open(void) { return the_card.open; }
 const char *htd_card_options(void) { return td.card_options; }
 int htd_watchdog_expired(void) { return td.expired; }
 double htd_output_volts(void) { return td.u_held; }
+int htd_task_exists(void) { return the_task.exists; }
+int htd_task_running(void) { return the_task.running; }
+double htd_task_frequency(void) { return td.task_frequency; }
+int htd_task_clock(void) { return td.task_clock; }
+long htd_task_overflows(void) { return td.task_overflows; }
 
 /* A timed watchdog: expired once no reload came within the timeout. */
 static void check_watchdog(void)
@@ -206,6 +237,8 @@ static void check_watchdog(void)
 static void io_delay(void)
 {
     long us = td.latency_us;
+    if (td.reads < td.late_from)
+        return;
     if (td.jitter_us > 0) {
         td.rng = td.rng * 1103515245u + 12345u;
         us += (long)((td.rng >> 16) % (unsigned long)(td.jitter_us + 1));
@@ -264,6 +297,13 @@ static void write_trace(void)
     fprintf(f, "# card_options %s\n", td.card_options[0] ? td.card_options : "-");
     fprintf(f, "# watchdog_expired %d\n", td.expired);
     fprintf(f, "# crashed %d\n", td.crashed);
+    fprintf(f, "# task_read_writes %ld\n", td.count[HTD_TASK_READ_WRITE]);
+    fprintf(f, "# task_running_at_close %d\n", the_task.running);
+    fprintf(f, "# task_exists_at_close %d\n", the_task.exists);
+    fprintf(f, "# task_frequency %.17g\n", td.task_frequency);
+    fprintf(f, "# task_clock %d\n", td.task_clock);
+    fprintf(f, "# task_samples %ld\n", td.task_next_tick);
+    fprintf(f, "# task_overflows %ld\n", td.task_overflows);
     fclose(f);
 }
 
@@ -291,7 +331,7 @@ static int32_t channel_counts(t_uint32 ch)
 /* One sample of the plant under the held output (the motor's leads as wired). */
 static void advance_plant(void)
 {
-    if (td.crash_at >= 0 && td.reads == td.crash_at) {
+    if (td.crash_at >= 0 && td.reads == td.crash_at && !td.crashed) {
         /* A crash of the program using the card (the trace is written by the next
          * analog write: the fatal-signal path's 0 V). */
         td.crashed = 1;
@@ -388,6 +428,8 @@ t_error hil_write_analog(t_card card, const t_uint32 ch[], t_uint32 n, const t_d
         return r;
     if (td.expired)
         return -QERR_WATCHDOG_EXPIRED_TD; /* outputs held at the expiration state */
+    if (the_task.running && td.task_n_ao > 0)
+        return -QERR_ANALOG_OUTPUT_IN_TASK_TD; /* the running task writes this channel */
     if (n > 0) {
         td.last_written = buffer[0];
         td.u_held = buffer[0];
@@ -547,6 +589,211 @@ t_error hil_read_write(t_card card, const t_uint32 ai[], t_uint32 n_ai, const t_
     return 0;
 }
 
+/* ---- Board-clocked task ------------------------------------------------------------- */
+
+static int check_task(t_task task)
+{
+    return task == &the_task && the_task.exists && the_card.open;
+}
+
+t_error hil_task_create_reader_writer(t_card card, t_uint32 samples_in_buffer,
+                                      const t_uint32 ai[], t_uint32 n_ai, const t_uint32 enc[], t_uint32 n_enc,
+                                      const t_uint32 din[], t_uint32 n_din, const t_uint32 other_in[],
+                                      t_uint32 n_other_in, const t_uint32 ao[], t_uint32 n_ao,
+                                      const t_uint32 pwm[], t_uint32 n_pwm, const t_uint32 dout[],
+                                      t_uint32 n_dout, const t_uint32 other_out[], t_uint32 n_other_out,
+                                      t_task *task)
+{
+    t_error r = record(HTD_TASK_CREATE, (double)samples_in_buffer);
+    t_uint32 i;
+    (void)ai; (void)other_in; (void)ao; (void)pwm; (void)dout; (void)other_out;
+    if (!check_card(card))
+        return -QERR_CARD_NOT_OPEN;
+    if (r < 0)
+        return r;
+    if (the_task.exists || n_ai != 0 || n_other_in != 0 || n_pwm != 0 || n_dout != 0 || n_other_out != 0 ||
+        n_enc > 2 || n_din > 1 || n_ao > 1 || samples_in_buffer < 1 || samples_in_buffer > HTD_TASK_MAX_BUFFER)
+        return -QERR_INVALID_CARD_TYPE; /* outside what the double models */
+    for (i = 0; i < n_enc; i++)
+        td.task_enc[i] = enc[i];
+    for (i = 0; i < n_din; i++)
+        td.task_din[i] = din[i];
+    td.task_n_enc = n_enc;
+    td.task_n_din = n_din;
+    td.task_n_ao = n_ao;
+    td.task_buffer = samples_in_buffer;
+    td.task_mode = BUFFER_MODE_ERROR_ON_OVERFLOW; /* the SDK's default */
+    td.task_overflows = 0;
+    td.task_overflow_error = 0;
+    td.task_ring_head = td.task_ring_n = 0;
+    td.task_out_pending = 0;
+    td.task_next_tick = 0;
+    the_task.exists = 1;
+    the_task.running = 0;
+    *task = &the_task;
+    return 0;
+}
+
+t_error hil_task_set_buffer_overflow_mode(t_task task, t_buffer_overflow_mode mode)
+{
+    t_error r = record(HTD_TASK_SET_OVERFLOW_MODE, (double)mode);
+    if (!check_task(task))
+        return -QERR_INVALID_TASK_HANDLE_TD;
+    if (r < 0)
+        return r;
+    /* Hardware cards: the wait and synchronize modes are for simulated cards only. */
+    if (mode != BUFFER_MODE_ERROR_ON_OVERFLOW && mode != BUFFER_MODE_OVERWRITE_ON_OVERFLOW &&
+        mode != BUFFER_MODE_DISCARD_ON_OVERFLOW)
+        return -QERR_INVALID_CARD_TYPE;
+    td.task_mode = (int)mode;
+    return 0;
+}
+
+/* The board takes every sample whose time has come, in order (see hil_test_double.h). */
+static void task_process_ticks(void)
+{
+    long long now;
+    if (!the_task.running)
+        return;
+    now = now_ns();
+    while (td.task_start_ns + (long long)td.task_next_tick * td.task_period_ns <= now) {
+        long slot;
+        t_uint32 i;
+        check_watchdog();
+        advance_plant();
+        td.task_next_tick++;
+        if (td.expired)
+            continue; /* the outputs stay at the expiration state; nothing is sampled */
+        if ((t_uint32)td.task_ring_n >= td.task_buffer) {
+            if (td.task_mode == BUFFER_MODE_OVERWRITE_ON_OVERFLOW) {
+                td.task_ring_head = (td.task_ring_head + 1) % HTD_TASK_MAX_BUFFER; /* oldest lost */
+                td.task_ring_n--;
+                td.task_overflows++;
+            } else {
+                if (td.task_mode == BUFFER_MODE_ERROR_ON_OVERFLOW)
+                    td.task_overflow_error = 1;
+                td.task_overflows++;
+                goto output; /* the new sample is not stored */
+            }
+        }
+        slot = (td.task_ring_head + td.task_ring_n) % HTD_TASK_MAX_BUFFER;
+        for (i = 0; i < td.task_n_enc; i++)
+            td.task_ring_enc[slot][i] = channel_counts(td.task_enc[i]);
+        td.task_ring_din[slot] = td.task_n_din > 0 ? line_level(td.task_din[0]) : 0;
+        td.task_ring_n++;
+    output:
+        if (td.task_out_pending && td.task_n_ao > 0) {
+            td.u_held = td.task_out;
+            td.last_written = td.task_out;
+            td.task_out_pending = 0;
+        }
+    }
+}
+
+t_int hil_task_get_buffer_overflows(t_task task)
+{
+    t_error r = record(HTD_TASK_GET_OVERFLOWS, 0.0);
+    if (!check_task(task))
+        return -QERR_INVALID_TASK_HANDLE_TD;
+    if (r < 0)
+        return r;
+    task_process_ticks();
+    return (t_int)td.task_overflows;
+}
+
+t_error hil_task_start(t_task task, t_clock clock, t_double frequency, t_uint32 num_samples)
+{
+    t_error r = record(HTD_TASK_START, frequency);
+    (void)num_samples; /* the double's task always runs until hil_task_stop */
+    if (!check_task(task))
+        return -QERR_INVALID_TASK_HANDLE_TD;
+    if (r < 0)
+        return r;
+    if (the_task.running || !(frequency > 0.0) || frequency > 1e6)
+        return -QERR_INVALID_CARD_TYPE;
+    td.task_clock = (int)clock;
+    td.task_frequency = frequency;
+    td.task_period_ns = (long long)(1e9 / frequency + 0.5);
+    td.task_start_ns = now_ns();
+    td.task_next_tick = 0;
+    td.task_ring_head = td.task_ring_n = 0;
+    td.task_overflows = 0; /* "since the task was started" */
+    td.task_overflow_error = 0;
+    td.task_out_pending = 0;
+    the_task.running = 1;
+    return 0;
+}
+
+t_error hil_task_read_write(t_task task, t_uint32 num_samples, t_double ai_buf[], t_int32 enc_buf[],
+                            t_boolean din_buf[], t_double other_in_buf[], const t_double ao_buf[],
+                            const t_double pwm_buf[], const t_boolean dout_buf[], const t_double other_out_buf[])
+{
+    t_error r = record(HTD_TASK_READ_WRITE, td.task_n_ao > 0 && ao_buf != NULL ? ao_buf[0] : 0.0);
+    t_uint32 i;
+    (void)ai_buf; (void)other_in_buf; (void)pwm_buf; (void)dout_buf; (void)other_out_buf;
+    if (!check_task(task))
+        return -QERR_INVALID_TASK_HANDLE_TD;
+    if (!the_task.running || num_samples != 1)
+        return -QERR_INVALID_CARD_TYPE; /* the double reads one sample at a time */
+    if (r < 0)
+        return r;
+    task_process_ticks(); /* what the board did before this call */
+    check_watchdog();
+    if (td.expired)
+        return -QERR_WATCHDOG_EXPIRED_TD;
+    if (td.task_overflow_error)
+        return -QERR_BUFFER_OVERFLOW;
+    if (td.task_n_ao > 0 && ao_buf != NULL) { /* the newest command goes out at the next sample */
+        td.task_out = ao_buf[0];
+        td.task_out_pending = 1;
+    }
+    while (td.task_ring_n == 0) { /* blocks until the board takes the next sample */
+        long long at = td.task_start_ns + (long long)td.task_next_tick * td.task_period_ns;
+        struct timespec ts;
+        ts.tv_sec = (time_t)(at / 1000000000LL);
+        ts.tv_nsec = (long)(at % 1000000000LL);
+        while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, NULL) != 0)
+            ; /* a signal does not end the wait: at most one period */
+        task_process_ticks();
+        if (td.expired)
+            return -QERR_WATCHDOG_EXPIRED_TD;
+        if (td.task_overflow_error)
+            return -QERR_BUFFER_OVERFLOW;
+    }
+    for (i = 0; i < td.task_n_enc; i++)
+        enc_buf[i] = td.task_ring_enc[td.task_ring_head][i];
+    if (td.task_n_din > 0)
+        din_buf[0] = td.task_ring_din[td.task_ring_head];
+    td.task_ring_head = (td.task_ring_head + 1) % HTD_TASK_MAX_BUFFER;
+    td.task_ring_n--;
+    io_delay(); /* a late reader: the caller gets the sample this much later */
+    return 1;   /* samples read and written */
+}
+
+t_error hil_task_stop(t_task task)
+{
+    t_error r = record(HTD_TASK_STOP, 0.0);
+    if (!check_task(task))
+        return -QERR_INVALID_TASK_HANDLE_TD;
+    if (r < 0)
+        return r;
+    task_process_ticks();
+    the_task.running = 0;
+    return 0;
+}
+
+t_error hil_task_delete(t_task task)
+{
+    t_error r = record(HTD_TASK_DELETE, 0.0);
+    if (!check_task(task))
+        return -QERR_INVALID_TASK_HANDLE_TD;
+    if (r < 0)
+        return r;
+    the_task.running = 0;
+    the_task.exists = 0;
+    return 0;
+}
+
 t_error msg_get_error_messageA(const char *locale, t_error error_code, char *buffer, size_t length)
 {
     const char *text;
@@ -557,6 +804,9 @@ t_error msg_get_error_messageA(const char *locale, t_error error_code, char *buf
     case QERR_INVALID_CARD_TYPE: text = "invalid card type (HIL test double)"; break;
     case QERR_WATCHDOG_EXPIRED_TD: text = "watchdog expired, access refused until cleared (HIL test double)"; break;
     case QERR_HIL_WATCHDOG_CLEAR: text = "watchdog not expired, nothing to clear (HIL test double)"; break;
+    case QERR_BUFFER_OVERFLOW: text = "task buffer overflow: samples were not read in time (HIL test double)"; break;
+    case QERR_INVALID_TASK_HANDLE_TD: text = "invalid task handle (HIL test double)"; break;
+    case QERR_ANALOG_OUTPUT_IN_TASK_TD: text = "analog output is written by a running task (HIL test double)"; break;
     default: text = "unknown error (HIL test double)"; break;
     }
     if (length > 0)

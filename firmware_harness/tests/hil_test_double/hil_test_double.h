@@ -7,7 +7,9 @@
 typedef enum {
     HTD_OPEN, HTD_CLOSE, HTD_SET_ENCODER_COUNTS, HTD_SET_QUADRATURE, HTD_SET_OUTPUT_RANGES,
     HTD_READ_ENCODER, HTD_WRITE_ANALOG, HTD_WD_SET_EXPIRATION, HTD_WD_START, HTD_WD_RELOAD,
-    HTD_WD_STOP, HTD_WD_CLEAR, HTD_SET_CARD_OPTIONS, HTD_READ, HTD_READ_WRITE, HTD_N_FUNCS
+    HTD_WD_STOP, HTD_WD_CLEAR, HTD_SET_CARD_OPTIONS, HTD_READ, HTD_READ_WRITE,
+    HTD_TASK_CREATE, HTD_TASK_SET_OVERFLOW_MODE, HTD_TASK_GET_OVERFLOWS, HTD_TASK_START, HTD_TASK_READ_WRITE,
+    HTD_TASK_STOP, HTD_TASK_DELETE, HTD_N_FUNCS
 } htd_func;
 
 /* Forget all calls and injected faults; the virtual cart returns to rest. */
@@ -28,6 +30,11 @@ int htd_quadrature_mode(int channel);
 int htd_card_open(void);
 const char *htd_card_options(void); /* last hil_set_card_specific_options string */
 int htd_watchdog_expired(void);
+int htd_task_exists(void);          /* created and not deleted */
+int htd_task_running(void);         /* started and not stopped */
+double htd_task_frequency(void);    /* hil_task_start's frequency, Hz */
+int htd_task_clock(void);           /* hil_task_start's clock */
+long htd_task_overflows(void);      /* samples lost to the buffer (overwrite mode) */
 double htd_output_volts(void);      /* what drives the plant: last write or expiration state */
 /* Physical rig behind the card, as LFJC_HIL_TEST_DOUBLE_RIG sets it (see below). */
 void htd_set_rig(const char *spec);
@@ -46,7 +53,22 @@ void htd_set_rig(const char *spec);
  *       latency_us, jitter_us (each read takes latency + U(0, jitter) microseconds),
  *       estop_line, estop_at (digital line estop_line reads 1 until read estop_at, 0 from
  *       then on: an active-low switch that trips), crash_at (read N raises SIGSEGV in
- *       the calling program; the next analog write, its fatal-signal 0 V, writes the trace)
+ *       the calling program; the next analog write, its fatal-signal 0 V, writes the trace),
+ *       late_from (latency_us and jitter_us apply from read N on, with a task from sample N on;
+ *       default 0)
+ *
+ * Board-clocked task (hil_task_*): the board's clock is CLOCK_MONOTONIC: after hil_task_start
+ * at frequency f, sample j is taken at start + j/f (the plant advances one sample, the
+ * inputs go to the task's input buffer, then the newest command written by
+ * hil_task_read_write goes to the output; with none, the output holds). Ticks are processed
+ * when the program next calls the double, in order, so a late caller sees exactly what the
+ * board would have done. The input buffer holds samples_in_buffer samples; a tick that finds
+ * it full overwrites the oldest and counts one overflow (BUFFER_MODE_OVERWRITE_ON_OVERFLOW),
+ * or makes the next hil_task_read_write fail with QERR_BUFFER_OVERFLOW (the default mode).
+ * hil_task_read_write blocks until the next sample. latency_us/jitter_us delay its return
+ * after the sample is taken (a late reader). hil_write_analog to a channel the running task
+ * writes is refused: the task owns it until hil_task_stop.
+ *
  *   LFJC_HIL_TEST_DOUBLE_FAIL=FUNC@N    e.g. hil_read_encoder@50
  *   LFJC_HIL_TEST_DOUBLE_EXPIRE_AT=N    reload N reports expiry
  *   LFJC_HIL_TEST_DOUBLE_TRACE=PATH     hil_close writes the call record there:

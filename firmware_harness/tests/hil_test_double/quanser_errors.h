@@ -9,4 +9,10 @@
 #define QERR_HIL_WATCHDOG_CLEAR 9004
 /* The double's own: a write while the watchdog has expired. */
 #define QERR_WATCHDOG_EXPIRED_TD 9005
+/* Name as in the SDK: a task buffer overflowed (in BUFFER_MODE_ERROR_ON_OVERFLOW). */
+#define QERR_BUFFER_OVERFLOW 9006
+/* The double's own: a task call with a task that is not valid (deleted, never created). */
+#define QERR_INVALID_TASK_HANDLE_TD 9007
+/* The double's own: an immediate analog write to a channel a running task writes. */
+#define QERR_ANALOG_OUTPUT_IN_TASK_TD 9008
 #endif
