@@ -678,6 +678,9 @@ def _run_to_mat(args, log) -> int:
     finally:
         tmp.unlink(missing_ok=True)
         side.unlink(missing_ok=True)
+RIG_OUT_NAMES = {"check": "rig_check.json", "home": "rig_calibration.json"}
+
+
 def cmd_rig(args) -> int:
     """``lfjc rig check`` / ``lfjc rig home`` through the harness binary."""
     from pathlib import Path
@@ -685,16 +688,28 @@ def cmd_rig(args) -> int:
     from lfjc import rig
 
     cfg = _load(args)
-    out = _check_out_path(args.out, "--out", (".json",))
+    # --out DIR, as every other command: the report (check) or the calibration (home) is
+    # DIR/rig_check.json or DIR/rig_calibration.json. A path ending in .json that is not a
+    # directory is still that file itself (the form these commands took first).
+    out_dir = None
+    if str(args.out).lower().endswith(".json") and not Path(str(args.out)).is_dir():
+        out = _check_out_path(args.out, "--out", (".json",))
+    else:
+        out_dir = _check_out_dir(args.out)
+        out = out_dir / RIG_OUT_NAMES[args.rig_command]
+        if out.is_dir():
+            raise UsageError(f"--out {str(args.out)!r}: {str(out)!r} is a directory, expected a file")
     if args.harness is not None and not Path(args.harness).is_file():
         raise UsageError(f"--harness {args.harness!r}: no such file")
+    if args.rig_command == "home" and (args.method == "end-stop") != (args.half_travel is not None):
+        raise UsageError("--method end-stop needs --half-travel M (measured from the -x end stop to the "
+                         "centre), and --half-travel needs --method end-stop")
+    if out_dir is not None:
+        out_dir.mkdir(exist_ok=True)
     if args.rig_command == "check":
         extra = ["--pulse-volts", repr(args.pulse_volts)] if args.pulse_volts is not None else []
         rc, report, err = rig.check(cfg, out, args.board, args.harness, extra)
     else:
-        if (args.method == "end-stop") != (args.half_travel is not None):
-            raise UsageError("--method end-stop needs --half-travel M (measured from the -x end stop to the "
-                             "centre), and --half-travel needs --method end-stop")
         rc, report, err = rig.home(cfg, out, args.board, args.harness, args.half_travel)
     for line in err.strip().splitlines():
         print(line, file=sys.stderr)
@@ -1195,7 +1210,9 @@ def build_parser() -> argparse.ArgumentParser:
         q = rgs.add_parser(name, help=what)
         q.add_argument("--config", help="TOML config (default configs/lfjc_default.toml): its [rig] section")
         q.add_argument("--board", choices=("q2_usb", "q8_usb", "qpid_e"), help="override [rig].board")
-        q.add_argument("--out", required=True, help="JSON to write: the report (check) or the calibration (home)")
+        q.add_argument("--out", required=True,
+                       help=f"directory to write {RIG_OUT_NAMES[name]} in (created if missing); a path ending "
+                            f"in .json names the file itself")
         q.add_argument("--harness", help="harness binary (default: build/fw/lfjc_fw)")
         if name == "check":
             q.add_argument("--pulse-volts", type=_positive_float("--pulse-volts"),

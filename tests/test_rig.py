@@ -212,3 +212,28 @@ def test_rig_home_at_the_end_stop(double, tmp_path, capsys, monkeypatch):
     assert main(["rig", "home", "--out", str(tmp_path / "none.json"), "--harness", str(double), "--method",
                  "end-stop", "--half-travel", "0.1"]) == 32
     assert "no end stop" in capsys.readouterr().err and not (tmp_path / "none.json").exists()
+
+
+@needs_build
+def test_rig_out_is_a_directory_like_every_other_command(double, tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("LFJC_HIL_TEST_DOUBLE_RIG", "start_counts=11:22")
+    out = tmp_path / "bringup"  # created
+    assert main(["rig", "check", "--out", str(out), "--harness", str(double)]) == 0
+    assert json.loads((out / "rig_check.json").read_text())["ok"]
+    assert main(["rig", "home", "--out", str(out), "--harness", str(double)]) == 0
+    cal = rig.load_calibration(out / "rig_calibration.json", load_config())
+    assert cal["encoder_offsets"] == [11, 22]
+    assert sorted(p.name for p in out.iterdir()) == ["rig_calibration.json", "rig_check.json"]
+    capsys.readouterr()
+    # bad --out: one line, exit 2, nothing written
+    for bad in (tmp_path / "none" / "deeper", tmp_path / "cal.json" / "x"):
+        if bad.parent.name == "cal.json":
+            bad.parent.write_text("{}")
+        assert main(["rig", "check", "--out", str(bad), "--harness", str(double)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith("lfjc: error:"), err
+        assert not bad.exists()
+    plain = tmp_path / "notes.txt"
+    plain.write_text("x")
+    assert main(["rig", "check", "--out", str(plain), "--harness", str(double)]) == 2
+    assert "exists and is not a directory" in capsys.readouterr().err and plain.read_text() == "x"
