@@ -164,7 +164,7 @@ class HardwareParams:
     encoder_m_per_count: float = bounded("m/count", 1e-8, 1e-3, "from 10 nm (beyond any rotary encoder "
                                          "on the 14.8 mm position pinion) to 1 mm per count (coarser than the 2 mm "
                                          "position budget; IP02: 2.2749e-5)", "K_enc, both carts")
-    dac_bits: int = bounded_int("bits", 8, 24, "control-board DACs have 8 to 24 bits (Q2-USB: 16)",
+    dac_bits: int = bounded_int("bits", 8, 24, "control-board DACs have 8 to 24 bits (Q8-USB: 16)",
                                 "DAC resolution")
     dac_range: float = bounded("V", 1.0, 50.0, "not a control board's analog output (Q2-USB: +/-10 V)",
                                "DAC output range is +/- this")
@@ -470,6 +470,10 @@ class RigParams:
             return ("card_options", "must be one line of at most 255 characters")
         if not self.card_id or len(self.card_id) > 31 or "\n" in self.card_id:
             return ("card_id", "must be one line of 1 to 31 characters")
+        from lfjc.rig import dac_bits_conflict
+        why = dac_bits_conflict(self.board, self.dac_bits)
+        if why:
+            return ("dac_bits", why)
         return None
 
 

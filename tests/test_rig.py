@@ -237,3 +237,14 @@ def test_rig_out_is_a_directory_like_every_other_command(double, tmp_path, capsy
     plain.write_text("x")
     assert main(["rig", "check", "--out", str(plain), "--harness", str(double)]) == 2
     assert "exists and is not a directory" in capsys.readouterr().err and plain.read_text() == "x"
+
+
+def test_dac_bits_must_match_the_documented_board(default_text):
+    q8 = _edit(default_text, "board", '"q8_usb"')
+    assert parse_config(q8).rig.dac_bits == 16
+    with pytest.raises(ConfigError, match=r"\[rig\].dac_bits.*q8_usb analog outputs are 16-bit .*q8_usb.html"):
+        parse_config(_edit(q8, "dac_bits", "12"))
+    # boards whose resolution the documentation searched does not give: taken as configured
+    for board in ("q2_usb", "qpid_e"):
+        assert rig.BOARD_DAC_BITS[board][0] is None
+        assert parse_config(_edit(_edit(default_text, "board", f'"{board}"'), "dac_bits", "12")).rig.dac_bits == 12
