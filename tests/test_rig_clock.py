@@ -108,3 +108,23 @@ def test_io_mode_is_checked(default_text):
     from lfjc.config import ConfigError
     with pytest.raises(ConfigError, match=r"\[rig\].io_mode"):
         parse_config(_edit(default_text, "io_mode", '"clocked"'))
+
+
+@needs_build
+@pytest.mark.parametrize("wiring, failed", [("", None), ("motor_sign=-1", "motor_sign"), ("scale=0.25", "cart_scale")])
+def test_rig_check_on_the_board_clock(double, tmp_path, default_text, capsys, monkeypatch, wiring, failed):  # noqa: F811
+    """The bring-up check runs in board_clocked mode too (its host pacing locks to the
+    board's samples) and still names a misconfiguration."""
+    cfg_path = tmp_path / "clocked.toml"
+    cfg_path.write_text(_edit(default_text, "io_mode", '"board_clocked"'))
+    trace = tmp_path / "check.trace"
+    monkeypatch.setenv("LFJC_HIL_TEST_DOUBLE_TRACE", str(trace))
+    monkeypatch.setenv("LFJC_HIL_TEST_DOUBLE_RIG", wiring)
+    rc = main(["rig", "check", "--config", str(cfg_path), "--out", str(tmp_path), "--harness", str(double)])
+    report = json.loads((tmp_path / "rig_check.json").read_text())
+    assert report["io_mode"] == "board_clocked" and report["last_voltage"] == 0
+    assert [c["name"] for c in report["checks"] if not c["ok"]] == ([failed] if failed else [])
+    assert rc == (0 if failed is None else 30)
+    calls = [ln.split()[0] for ln in trace.read_text().splitlines() if not ln.startswith("#")]
+    assert "hil_task_read_write" in calls and "hil_read_encoder" not in calls
+    assert calls[-5:] == ["hil_task_stop", "hil_task_delete", "hil_write_analog", "hil_watchdog_stop", "hil_close"]
