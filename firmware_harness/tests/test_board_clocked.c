@@ -280,6 +280,22 @@ static void test_late_reader_stops_at_the_count(void)
     free_result(&r);
 }
 
+static void test_error_mode_fallback(void)
+{
+    /* A card that refuses the overwrite mode: the first lost sample fails the read. */
+    char rig[128];
+    result r;
+    snprintf(rig, sizeof rig, "latency_us=%ld,late_from=200", (long)(3.0 * LFJC_T_S * 1e6));
+    run(&r, "bc_errmode.csv", "2.0", NULL, rig, "hil_task_set_buffer_overflow_mode@0");
+    CHECK(reason_is(&r, "daq_read_error") && r.err != NULL && strstr(r.err, "task buffer overflow") != NULL,
+          "error mode: exit %d: %s", r.rc, r.err ? r.err : "");
+    CHECK(num(&r, "stop_step") < 210.0 && num(&r, "overruns") == 0.0, /* a host late by itself may stop it earlier */
+          "error mode: stop at %g with %g overruns", num(&r, "stop_step"), num(&r, "overruns"));
+    CHECK(ends_stop_delete_zero(&r.t), "error mode: does not end task stop -> delete -> 0 V -> close");
+    passed++;
+    free_result(&r);
+}
+
 static void test_fault_ends_at_zero(void)
 {
     result r;
@@ -349,6 +365,7 @@ int main(int argc, char **argv)
     test_paced_by_the_task();
     test_late_reader_stops_at_the_count();
     test_fault_ends_at_zero();
+    test_error_mode_fallback();
     test_sigterm_ends_at_zero();
     test_crash_stops_the_task_first();
     return tu_finish("test_board_clocked", passed);

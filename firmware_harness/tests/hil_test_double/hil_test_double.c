@@ -670,9 +670,12 @@ static void task_process_ticks(void)
                 td.task_ring_n--;
                 td.task_overflows++;
             } else {
+                /* The count is "only relevant when the buffer overflow mode has been changed
+                 * from the default" (hil.h): the default mode fails the next read instead. */
                 if (td.task_mode == BUFFER_MODE_ERROR_ON_OVERFLOW)
                     td.task_overflow_error = 1;
-                td.task_overflows++;
+                else
+                    td.task_overflows++;
                 goto output; /* the new sample is not stored */
             }
         }
