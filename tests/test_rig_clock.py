@@ -8,6 +8,7 @@ import json
 import os
 import signal
 import threading
+import time
 
 import pytest
 
@@ -93,13 +94,25 @@ def test_a_daq_fault_ends_at_zero(board_clocked):
 
 
 @needs_build
-def test_sigterm_ends_at_zero(board_clocked):
-    timer = threading.Timer(1.0, os.kill, (os.getpid(), signal.SIGTERM))
-    timer.start()
+def test_sigterm_ends_at_zero(board_clocked, tmp_path):
+    """SIGTERM to lfjc once the harness runs (its log's temporary file exists): lfjc forwards it."""
+    done = threading.Event()
+
+    def term_when_running():
+        deadline = time.monotonic() + 30
+        while not done.is_set() and time.monotonic() < deadline:
+            if list(tmp_path.glob("sigterm.csv.tmp.*")):
+                time.sleep(0.3)
+                os.kill(os.getpid(), signal.SIGTERM)
+                return
+            time.sleep(0.01)
+    killer = threading.Thread(target=term_when_running)
+    killer.start()
     try:
         rc, side, calls, args = board_clocked("sigterm", 10.0)
     finally:
-        timer.cancel()
+        done.set()
+        killer.join()
     assert rc == 143 and side["exit_reason"] == "sigterm" and 100 < side["steps"] < 9000
     assert side["last_voltage"] == 0 and _ends_at_zero_after_the_task(calls, args)
 
