@@ -436,6 +436,26 @@ def _sign(v):
     return None if v in (1, -1) else "must be +1 or -1"
 
 
+# Analog-output resolution of each board, as Quanser's documentation states it, with the
+# source; None where the documentation searched does not settle it (then [rig].dac_bits is
+# taken as given and stays marked unverified in the config).
+BOARD_DAC_BITS = {
+    "q8_usb": (16, "Quanser HIL SDK, Quanser Q8-USB: 'eight 16-bit single-ended analog outputs with a "
+                   "programmable range' (https://docs.quanser.com/hil_sdk/documentation/q8_usb.html)"),
+    "q2_usb": (None, "no Quanser page giving the Q2-USB's analog-output resolution was found"),
+    "qpid_e": (None, "the Quanser QPIDe card page (https://docs.quanser.com/hil_sdk/documentation/qpid_e.html) "
+                     "was found, but not the part giving its analog-output resolution"),
+}
+
+
+def dac_bits_conflict(board: str, dac_bits: int) -> str | None:
+    """Why ``dac_bits`` contradicts the documented resolution of ``board``, or None."""
+    bits, source = BOARD_DAC_BITS.get(board, (None, ""))
+    if bits is not None and dac_bits != bits:
+        return f"{dac_bits} bits, but the {board} analog outputs are {bits}-bit ({source})"
+    return None
+
+
 @dataclass(frozen=True)
 class RigParams:
     """The board and its wiring to the rig (not law data: it reaches the harness as a
@@ -470,7 +490,6 @@ class RigParams:
             return ("card_options", "must be one line of at most 255 characters")
         if not self.card_id or len(self.card_id) > 31 or "\n" in self.card_id:
             return ("card_id", "must be one line of 1 to 31 characters")
-        from lfjc.rig import dac_bits_conflict
         why = dac_bits_conflict(self.board, self.dac_bits)
         if why:
             return ("dac_bits", why)

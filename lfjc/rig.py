@@ -25,6 +25,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 from lfjc.atomic import write_text_atomic
+from lfjc.config import BOARD_DAC_BITS, dac_bits_conflict  # noqa: F401 (the per-board table lives with [rig])
 
 CALIBRATION_VERSION = 1
 MAX_CALIBRATION_BYTES = 64 * 1024
@@ -32,26 +33,6 @@ MAX_CALIBRATION_BYTES = 64 * 1024
 # Exit codes of lfjc_fw --check / --home (firmware_harness/src/rig_check.h).
 CHECK_FAILED = 30
 NOT_AT_REST = 31
-
-
-# Analog-output resolution of each board, as Quanser's documentation states it, with the
-# source; None where the documentation searched does not settle it (then [rig].dac_bits is
-# taken as given and stays marked unverified in the config).
-BOARD_DAC_BITS = {
-    "q8_usb": (16, "Quanser HIL SDK, Quanser Q8-USB: 'eight 16-bit single-ended analog outputs with a "
-                   "programmable range' (https://docs.quanser.com/hil_sdk/documentation/q8_usb.html)"),
-    "q2_usb": (None, "no Quanser page giving the Q2-USB's analog-output resolution was found"),
-    "qpid_e": (None, "the Quanser QPIDe card page (https://docs.quanser.com/hil_sdk/documentation/qpid_e.html) "
-                     "was found, but not the part giving its analog-output resolution"),
-}
-
-
-def dac_bits_conflict(board: str, dac_bits: int) -> str | None:
-    """Why ``dac_bits`` contradicts the documented resolution of ``board``, or None."""
-    bits, source = BOARD_DAC_BITS.get(board, (None, ""))
-    if bits is not None and dac_bits != bits:
-        return f"{dac_bits} bits, but the {board} analog outputs are {bits}-bit ({source})"
-    return None
 
 
 class RigError(ValueError):
