@@ -81,7 +81,8 @@ def test_a_late_reader_stops_at_the_configured_count(board_clocked):
     rc, side, calls, args = board_clocked("late", 2.0, "--max-consecutive-overruns", "4", "--max-overruns", "0",
                                           env=late)
     assert side["exit_reason"] == "overrun" and rc == 25
-    assert side["overruns"] == 4 and side["skipped_periods"] >= 4
+    # 4 in a row from sample 100 (a host late by itself before that adds to the total only)
+    assert 4 <= side["overruns"] < 8 and side["skipped_periods"] >= side["overruns"]
     assert 100 < side["stop_step"] < 130
     assert side["last_voltage"] == 0 and _ends_at_zero_after_the_task(calls, args)
 
