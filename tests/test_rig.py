@@ -10,7 +10,7 @@ import pytest
 
 from lfjc.hardware import harness, rig
 from lfjc.cli import main
-from lfjc.core.config import ConfigError, load_config, parse_config
+from lfjc.core.config import BOARD_DAC_BITS, ConfigError, load_config, parse_config
 
 needs_build = pytest.mark.skipif(shutil.which("cmake") is None or shutil.which("gcc") is None,
                                  reason="needs cmake and gcc")
@@ -212,3 +212,39 @@ def test_rig_home_at_the_end_stop(double, tmp_path, capsys, monkeypatch):
     assert main(["rig", "home", "--out", str(tmp_path / "none.json"), "--harness", str(double), "--method",
                  "end-stop", "--half-travel", "0.1"]) == 32
     assert "no end stop" in capsys.readouterr().err and not (tmp_path / "none.json").exists()
+
+
+@needs_build
+def test_rig_out_is_a_directory_like_every_other_command(double, tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("LFJC_HIL_TEST_DOUBLE_RIG", "start_counts=11:22")
+    out = tmp_path / "bringup"  # created
+    assert main(["rig", "check", "--out", str(out), "--harness", str(double)]) == 0
+    assert json.loads((out / "rig_check.json").read_text())["ok"]
+    assert main(["rig", "home", "--out", str(out), "--harness", str(double)]) == 0
+    cal = rig.load_calibration(out / "rig_calibration.json", load_config())
+    assert cal["encoder_offsets"] == [11, 22]
+    assert sorted(p.name for p in out.iterdir()) == ["rig_calibration.json", "rig_check.json"]
+    capsys.readouterr()
+    # bad --out: one line, exit 2, nothing written
+    for bad in (tmp_path / "none" / "deeper", tmp_path / "cal.json" / "x"):
+        if bad.parent.name == "cal.json":
+            bad.parent.write_text("{}")
+        assert main(["rig", "check", "--out", str(bad), "--harness", str(double)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith("lfjc: error:"), err
+        assert not bad.exists()
+    plain = tmp_path / "notes.txt"
+    plain.write_text("x")
+    assert main(["rig", "check", "--out", str(plain), "--harness", str(double)]) == 2
+    assert "exists and is not a directory" in capsys.readouterr().err and plain.read_text() == "x"
+
+
+def test_dac_bits_must_match_the_documented_board(default_text):
+    q8 = _edit(default_text, "board", '"q8_usb"')
+    assert parse_config(q8).rig.dac_bits == 16
+    with pytest.raises(ConfigError, match=r"\[rig\].dac_bits.*q8_usb analog outputs are 16-bit .*q8_usb.html"):
+        parse_config(_edit(q8, "dac_bits", "12"))
+    # boards whose resolution the documentation searched does not give: taken as configured
+    for board in ("q2_usb", "qpid_e"):
+        assert BOARD_DAC_BITS[board][0] is None
+        assert parse_config(_edit(_edit(default_text, "board", f'"{board}"'), "dac_bits", "12")).rig.dac_bits == 12

@@ -164,7 +164,7 @@ class HardwareParams:
     encoder_m_per_count: float = bounded("m/count", 1e-8, 1e-3, "from 10 nm (beyond any rotary encoder "
                                          "on the 14.8 mm position pinion) to 1 mm per count (coarser than the 2 mm "
                                          "position budget; IP02: 2.2749e-5)", "K_enc, both carts")
-    dac_bits: int = bounded_int("bits", 8, 24, "control-board DACs have 8 to 24 bits (Q2-USB: 16)",
+    dac_bits: int = bounded_int("bits", 8, 24, "control-board DACs have 8 to 24 bits (Q8-USB: 16)",
                                 "DAC resolution")
     dac_range: float = bounded("V", 1.0, 50.0, "not a control board's analog output (Q2-USB: +/-10 V)",
                                "DAC output range is +/- this")
@@ -436,6 +436,26 @@ def _sign(v):
     return None if v in (1, -1) else "must be +1 or -1"
 
 
+# Analog-output resolution of each board, as Quanser's documentation states it, with the
+# source; None where the documentation searched does not settle it (then [rig].dac_bits is
+# taken as given and stays marked unverified in the config).
+BOARD_DAC_BITS = {
+    "q8_usb": (16, "Quanser HIL SDK, Quanser Q8-USB: 'eight 16-bit single-ended analog outputs with a "
+                   "programmable range' (https://docs.quanser.com/hil_sdk/documentation/q8_usb.html)"),
+    "q2_usb": (None, "no Quanser page giving the Q2-USB's analog-output resolution was found"),
+    "qpid_e": (None, "the Quanser QPIDe card page (https://docs.quanser.com/hil_sdk/documentation/qpid_e.html) "
+                     "was found, but not the part giving its analog-output resolution"),
+}
+
+
+def dac_bits_conflict(board: str, dac_bits: int) -> str | None:
+    """Why ``dac_bits`` contradicts the documented resolution of ``board``, or None."""
+    bits, source = BOARD_DAC_BITS.get(board, (None, ""))
+    if bits is not None and dac_bits != bits:
+        return f"{dac_bits} bits, but the {board} analog outputs are {bits}-bit ({source})"
+    return None
+
+
 @dataclass(frozen=True)
 class RigParams:
     """The board and its wiring to the rig (not law data: it reaches the harness as a
@@ -454,7 +474,8 @@ class RigParams:
     dac_bits: int = bounded_int("bits", 8, 24, "control-board DACs have 8 to 24 bits", "the board's analog output resolution")
     dac_range: float = bounded("V", 1.0, 50.0, "not a control board's analog output", "the board's analog output range, +/-")
     card_options: str = flag("hil_set_card_specific_options string (\"\" for none)")
-    io_mode: str = choice("split", "read_write", doc="split read/write calls, or one hil_read_write per sample")
+    io_mode: str = choice("split", "read_write", "board_clocked",
+                          doc="split read/write calls, one hil_read_write per sample, or a task on the board's clock")
     estop_line: int = bounded_int("-", -1, 63, "a digital input line, or -1 for none", "limit switch / E-stop input")
     estop_active_level: int = bounded_int("-", 0, 1, "a line level", "level of estop_line that means stop")
     rms_limit: float = bounded("V", 0.0, 24.0, "0 (off) up to the largest voltage limit", "RMS motor voltage limit")
@@ -469,6 +490,9 @@ class RigParams:
             return ("card_options", "must be one line of at most 255 characters")
         if not self.card_id or len(self.card_id) > 31 or "\n" in self.card_id:
             return ("card_id", "must be one line of 1 to 31 characters")
+        why = dac_bits_conflict(self.board, self.dac_bits)
+        if why:
+            return ("dac_bits", why)
         return None
 
 
