@@ -85,6 +85,7 @@ def test_unpaced_runs_have_no_late_samples_and_log_the_latency(fw, tmp_path):
     cols = read_log(log)
     assert not np.any(cols["late"]) and cols["t"].size == 1000
     assert np.all(cols["latency_us"] > 0) and side["io_latency_us"]["samples"] == 1000
+    assert side["io_mode"] is None  # the virtual cart has no board and no I/O mode
 
 
 def test_paced_10s_run_reports_its_latency_distribution(fw, tmp_path):

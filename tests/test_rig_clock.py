@@ -63,7 +63,7 @@ def _ends_at_zero_after_the_task(calls, args):
 @needs_build
 def test_the_board_clock_paces_the_run(board_clocked):
     rc, side, calls, args = board_clocked("normal", 0.5)
-    assert rc == 0 and side["exit_reason"] == "completed"
+    assert rc == 0 and side["exit_reason"] == "completed" and side["io_mode"] == "board_clocked"
     start = calls.index("hil_task_start")
     assert calls.count("hil_task_start") == 1 and args[start] == pytest.approx(1 / T_S)
     # one task read per sample, no immediate reads, no host sleep to a deadline

@@ -318,6 +318,7 @@ int main(int argc, char **argv)
     sum.manifest_sha256 = o.manifest_sha256 != NULL ? o.manifest_sha256 : LFJC_MANIFEST_SHA256;
     sum.backend = ops->name;
     sum.board = (ops->caps & DAQ_CAP_BOARD) ? (o.board != NULL ? o.board : ops->boards[0]) : NULL;
+    sum.io_mode = (ops->caps & DAQ_CAP_BOARD) ? rig_io_mode_name(rig.io_mode) : NULL; /* the defaults without a profile */
     sum.controller = ctrl->name;
     sum.sensor = o.ideal ? "ideal" : "rig";
     sum.reference = o.reference;

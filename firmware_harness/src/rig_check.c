@@ -512,7 +512,7 @@ static int check(const fw_options *o, const daq_ops *ops, const rig_profile *rig
                  "  \"scale_ratio\": %s,\n  \"joint_ratio\": %s,\n  \"watchdog_timeout_s\": %.17g,\n"
                  "  \"watchdog_expired\": %s,\n  \"watchdog_displacement_m\": %.17g,\n"
                  "  \"coast_m_per_mps\": %.17g,\n  \"checks\": [\n",
-            rig->io_mode == RIG_IO_READ_WRITE ? "read_write" : rig->io_mode == RIG_IO_BOARD_CLOCKED ? "board_clocked" : "split", T, K, o->pulse_volts,
+            rig_io_mode_name(rig->io_mode), T, K, o->pulse_volts,
             (double)pulse_ran * T, aborted ? "true" : "false", meas[0], meas[1], model[0], model[1],
             num_or_null(sr, sizeof sr, scale_ratio), num_or_null(jr, sizeof jr, joint_ratio),
             wd_timeout, wd_expired ? "true" : "false", wd_meas, sup_coast_m_per_mps());

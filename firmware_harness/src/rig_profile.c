@@ -229,3 +229,8 @@ int rig_profile_check(const rig_profile *p, double voltage_limit, char *err, siz
     }
     return 0;
 }
+
+const char *rig_io_mode_name(rig_io_mode m)
+{
+    return m == RIG_IO_READ_WRITE ? "read_write" : m == RIG_IO_BOARD_CLOCKED ? "board_clocked" : "split";
+}

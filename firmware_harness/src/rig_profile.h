@@ -53,4 +53,7 @@ int rig_profile_load(const char *path, rig_profile *p, char *err, size_t errlen)
  * for must fit the DAC after the amplifier gain. */
 int rig_profile_check(const rig_profile *p, double voltage_limit, char *err, size_t errlen);
 
+/* The config's spelling of an I/O mode ("split", "read_write", "board_clocked"). */
+const char *rig_io_mode_name(rig_io_mode m);
+
 #endif

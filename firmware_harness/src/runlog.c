@@ -350,6 +350,7 @@ int runlog_write_summary(const char *csv_path, const run_summary *s, char *err, 
     fputs(",\n  \"manifest_sha256\": ", f); json_string(f, s->manifest_sha256);
     fputs(",\n  \"backend\": ", f); json_string(f, s->backend);
     fputs(",\n  \"board\": ", f); json_string(f, s->board);
+    fputs(",\n  \"io_mode\": ", f); json_string(f, s->io_mode);
     fputs(",\n  \"controller\": ", f); json_string(f, s->controller);
     fputs(",\n  \"sensor\": ", f); json_string(f, s->sensor);
     fputs(",\n  \"reference\": ", f); json_string(f, s->reference);

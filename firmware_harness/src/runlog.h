@@ -78,6 +78,8 @@ typedef struct {
     const char *manifest_sha256; /* NULL: unknown */
     const char *backend;
     const char *board; /* NULL for backends without boards */
+    const char *io_mode; /* [rig].io_mode of a board run ("split": the measured latency is the
+                          * delay; "read_write", "board_clocked": one sample), NULL otherwise */
     const char *controller;
     const char *sensor;
     const char *reference;
