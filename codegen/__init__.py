@@ -12,6 +12,8 @@ Layout (``single/`` repeats everything with ``lfjc_real = float``)::
     lfjc_vfilter.{h,c}              velocity filter
     lfjc_reference.{h,c}            reference signals (square, sine) of lfjc.reference
     lfjc_sensor.{h,c}               the virtual cart's encoder counts and DAC (lfjc.model.sensor)
+    lfjc_scenario.{h,c}             the virtual cart's delay line and disturbance shapes
+                                    (lfjc.model.delay, lfjc.model.disturbance)
     lfjc_<name>.{h,c}               controller API (lqr, gdi, agdi)
     lfjc_<x>_casadi.{h,c}           CasADi's raw code behind each API (private);
     lfjc_<name>_p_casadi.{h,c}      the runtime-gain variants, apart so that a gain change
@@ -34,7 +36,7 @@ from lfjc.codegen import wrappers
 from lfjc.codegen.casadi_c import CASADI_OPTIONS, casadi_sources
 from lfjc.codegen.cmake import cmake_files
 from lfjc.codegen.functions import (controller_functions, plant_functions, reference_functions,
-                                    sensor_functions, vfilter_functions_c)
+                                    scenario_functions, sensor_functions, vfilter_functions_c)
 from lfjc.derive import CONTROLLERS, build_controller
 from lfjc.model import PARAM_NAMES, param_vector
 from lfjc.model.sensor import NZ as VF_NZ
@@ -69,7 +71,8 @@ def _functions(cfg, laws):
     groups = {"lfjc_plant_casadi": [pf["step"], pf["step_p"], pf["step_f"]],
               "lfjc_vfilter_casadi": [vf["init"], vf["step"]],
               "lfjc_reference_casadi": list(reference_functions().values()),
-              "lfjc_sensor_casadi": list(sensor_functions(cfg).values())}
+              "lfjc_sensor_casadi": list(sensor_functions(cfg).values()),
+              "lfjc_scenario_casadi": list(scenario_functions(cfg).values())}
     for law in laws:
         fs = controller_functions(law, cfg)
         # Two files: a gain change rewrites only the one with the gains baked in.
@@ -109,6 +112,8 @@ def _tree_for(cfg, laws, groups, real: str, hashes=None) -> dict[str, str]:
     files["lfjc_reference.c"] = wrappers.reference_source()
     files["lfjc_sensor.h"] = wrappers.sensor_header()
     files["lfjc_sensor.c"] = wrappers.sensor_source()
+    files["lfjc_scenario.h"] = wrappers.scenario_header()
+    files["lfjc_scenario.c"] = wrappers.scenario_source()
     for law in laws:
         files[f"lfjc_{law.name}.h"] = wrappers.controller_header(law, real, (hashes or {}).get(law.name))
         files[f"lfjc_{law.name}.c"] = wrappers.controller_source(law)

@@ -19,6 +19,9 @@ only renamed so the symbols of all files can be linked into one program:
     lfjc_sensor_casadi_counts (pos[2])                -> counts[2]   encoder counts (as reals)
     lfjc_sensor_casadi_dac    (u)                     -> v           saturated, nearest DAC code
     lfjc_sensor_casadi_dac_saturate (u)               -> v           saturated only (ideal path)
+    lfjc_scenario_casadi_delay_line (c, held[2], delay) -> (held_next[2], u[2], h[2])
+                              the computation delay of the scenarios' virtual cart
+    lfjc_scenario_casadi_<shape> (t, amplitude, time, duration) -> d   step, ramp, pulse
 
 ``u`` is saturated at the voltage limit exactly as ``lfjc.sim`` does after the controller,
 so the C command is the simulated one.
@@ -37,6 +40,9 @@ import casadi as ca
 from lfjc.derive import ControllerLaw
 from lfjc.derive.guard import guarded
 from lfjc.model import PARAM_NAMES, _SymParams, coulomb_forces, plant_rhs, plant_step, plant_step_parametric, rk4
+from lfjc.model.delay import delay_line_function
+from lfjc.model.disturbance import SHAPES as DISTURBANCE_SHAPES
+from lfjc.model.disturbance import shape_function
 from lfjc.model.sensor import encoder_counts, quantize_voltage, saturate, vfilter_functions
 from lfjc.reference import KINDS as REFERENCE_KINDS
 from lfjc.reference import reference_function
@@ -131,3 +137,12 @@ def sensor_functions(cfg) -> dict[str, ca.Function]:
                            ["u"], ["v"]),
         "dac_saturate": ca.Function("lfjc_sensor_casadi_dac_saturate", [u], [sat], ["u"], ["v"]),
     }
+
+
+def scenario_functions(cfg) -> dict[str, ca.Function]:
+    """The scenarios' delay line (:func:`lfjc.model.delay.delay_line_function`, the delay an
+    input) and disturbance shapes (:mod:`lfjc.model.disturbance`), keyed ``delay_line`` and
+    by shape, as the virtual cart runs them."""
+    out = {"delay_line": renamed(delay_line_function(cfg.sampling.T_s), "lfjc_scenario_casadi_delay_line")}
+    out.update({k: renamed(shape_function(k), f"lfjc_scenario_casadi_{k}") for k in DISTURBANCE_SHAPES})
+    return out

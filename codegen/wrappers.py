@@ -388,6 +388,83 @@ int lfjc_dac_saturate(lfjc_real u, lfjc_real *v_out)
 """
 
 
+# --- the virtual cart's delay line and disturbance shapes -----------------------------------
+
+def scenario_header() -> str:
+    return f"""{_note("the virtual cart's computation delay and disturbance shapes (lfjc/model/delay.py, lfjc/model/disturbance.py)")}
+#ifndef LFJC_SCENARIO_H
+#define LFJC_SCENARIO_H
+
+#include "lfjc_api.h"
+
+#ifdef __cplusplus
+extern "C" {{
+#endif
+
+/* Commands a delay of at most 2 samples holds (the delay line's storage, kept by the caller). */
+#define LFJC_DELAY_NHOLD 2
+
+/* One sample of the computation delay, delay = m + f samples (0 <= delay <= 2, m whole,
+ * 0 <= f < 1): c is the command of sample k, held = (c_{{k-1}}, c_{{k-2}}) becomes
+ * held_next = (c_k, c_{{k-1}}) (may be held itself); over the sample the plant sees u[0] for
+ * h[0] = f LFJC_T_S seconds, then u[1] = c_{{k-m}} for h[1] = (1 - f) LFJC_T_S (h[0] = 0 for a
+ * whole number of samples). */
+int lfjc_delay_line(lfjc_real c, const lfjc_real held[LFJC_DELAY_NHOLD], lfjc_real delay,
+                    lfjc_real held_next[LFJC_DELAY_NHOLD], lfjc_real u[2], lfjc_real h[2]);
+
+/* Shapes of lfjc_disturbance_shape. */
+#define LFJC_DIST_STEP  0
+#define LFJC_DIST_RAMP  1
+#define LFJC_DIST_PULSE 2
+
+/* A disturbance at time t (s). Step: amplitude from time on. Ramp: 0 until time, amplitude
+ * at time + duration, linear between, held after. Pulse: amplitude for time <= t <
+ * time + duration. Returns LFJC_OK, or LFJC_ERR_EVAL for an unknown shape. */
+int lfjc_disturbance_shape(int shape, lfjc_real t, lfjc_real amplitude, lfjc_real time,
+                           lfjc_real duration, lfjc_real *d);
+
+#ifdef __cplusplus
+}} /* extern "C" */
+#endif
+
+#endif /* LFJC_SCENARIO_H */
+"""
+
+
+def scenario_source() -> str:
+    line = _call("lfjc_scenario_casadi_delay_line", ["c_in", "held", "d_in"], ["hn", "u_out", "h_out"])
+    calls = {k: _call(f"lfjc_scenario_casadi_{k}", ["in_t", "in_a", "in_t0", "in_d"], ["out"],
+                      indent="        ") for k in ("step", "ramp", "pulse")}
+    return f"""{_note("the virtual cart's computation delay and disturbance shapes")}
+#include "lfjc_scenario.h"
+{_PRIVATE.format(raw="lfjc_scenario_casadi")}
+int lfjc_delay_line(lfjc_real c, const lfjc_real held[LFJC_DELAY_NHOLD], lfjc_real delay,
+                    lfjc_real held_next[LFJC_DELAY_NHOLD], lfjc_real u[2], lfjc_real h[2])
+{{
+    const lfjc_real c_in[1] = {{ c }}, d_in[1] = {{ delay }};
+    lfjc_real hn[LFJC_DELAY_NHOLD], u_out[2], h_out[2];
+    int i;
+{line}{_copy("held_next", "hn", "LFJC_DELAY_NHOLD")}{_copy("u", "u_out", "2")}{_copy("h", "h_out", "2")}    return LFJC_OK;
+}}
+
+int lfjc_disturbance_shape(int shape, lfjc_real t, lfjc_real amplitude, lfjc_real time,
+                           lfjc_real duration, lfjc_real *d)
+{{
+    const lfjc_real in_t[1] = {{ t }}, in_a[1] = {{ amplitude }}, in_t0[1] = {{ time }};
+    const lfjc_real in_d[1] = {{ duration }};
+    lfjc_real out[1];
+    if (shape == LFJC_DIST_STEP) {{
+{calls["step"]}    }} else if (shape == LFJC_DIST_RAMP) {{
+{calls["ramp"]}    }} else if (shape == LFJC_DIST_PULSE) {{
+{calls["pulse"]}    }} else {{
+        return LFJC_ERR_EVAL;
+    }}
+    *d = out[0];
+    return LFJC_OK;
+}}
+"""
+
+
 # --- controllers -------------------------------------------------------------------------
 
 def controller_header(law, real: str, structure_sha256: str | None = None) -> str:

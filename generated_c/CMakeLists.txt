@@ -20,6 +20,8 @@ set(LFJC_GENERATED_SOURCES
   lfjc_plant_casadi.c
   lfjc_reference.c
   lfjc_reference_casadi.c
+  lfjc_scenario.c
+  lfjc_scenario_casadi.c
   lfjc_sensor.c
   lfjc_sensor_casadi.c
   lfjc_vfilter.c
@@ -33,6 +35,7 @@ set(LFJC_GENERATED_PUBLIC_HEADERS
   lfjc_lqr.h
   lfjc_plant.h
   lfjc_reference.h
+  lfjc_scenario.h
   lfjc_sensor.h
   lfjc_vfilter.h)
 

@@ -42,6 +42,7 @@ import numpy as np
 
 from lfjc.model import PARAM_NAMES, force_accelerations, plant_rhs, plant_step_affine, plant_step_parametric, rk4
 from lfjc.model import smooth_sign
+from lfjc.model.delay import MAX_DELAY, delay_inputs, delay_split, segment_durations
 from lfjc.model.sensor import NZ as VF_NZ
 from lfjc.model.sensor import quantize_positions, quantize_voltage, saturate, vfilter_functions
 
@@ -72,8 +73,8 @@ class LoopOptions:
             raise ValueError(f"unknown sensor path {self.sensor!r}; expected one of {', '.join(SENSORS)}")
         if self.plant not in PLANT_FORMS:
             raise ValueError(f"plant must be one of {', '.join(PLANT_FORMS)}, got {self.plant!r}")
-        if not 0 <= self.delay <= 2:
-            raise ValueError(f"delay must be in [0, 2] samples, got {self.delay!r}")
+        if not 0 <= self.delay <= MAX_DELAY:
+            raise ValueError(f"delay must be in [0, {MAX_DELAY:g}] samples, got {self.delay!r}")
         if self.friction and self.plant == "affine":
             raise ValueError("the affine plant form has no friction: use plant 'coef' or 'rk4'")
         if self.n_hold is not None and self.n_hold < math.ceil(self.delay):
@@ -81,9 +82,8 @@ class LoopOptions:
 
     @property
     def delay_split(self):
-        """``(m, f)`` with ``delay = m + f``, m integer, 0 <= f < 1."""
-        m = int(math.floor(self.delay))
-        return m, self.delay - m
+        """``(m, f)`` with ``delay = m + f``, m integer, 0 <= f < 1 (:func:`lfjc.model.delay.delay_split`)."""
+        return delay_split(self.delay)
 
     @property
     def holds(self) -> int:
@@ -91,8 +91,7 @@ class LoopOptions:
 
     def segments(self, T_s: float):
         """Durations of the plant's sub-intervals in one sample: ``(T_s,)`` or ``(f T_s, (1-f) T_s)``."""
-        _, f = self.delay_split
-        return (T_s,) if f == 0 else (f * T_s, (1 - f) * T_s)
+        return segment_durations(self.delay, T_s)
 
 
 class ContinuousPlant:
@@ -261,11 +260,9 @@ def loop_sample(cfg, law, opts: LoopOptions) -> ca.Function:
     if opts.quantization:
         c = quantize_voltage(c, hw.dac_bits, hw.dac_range)
     history = [c] + [held[i] for i in range(nh)]      # history[j] = c_{k-j}
-    m, f = opts.delay_split
-    segs = opts.segments(T_s)
-    inputs = [(history[m], segs[0])] if f == 0 else [(history[m + 1], segs[0]), (history[m], segs[1])]
+    inputs = delay_inputs(history, opts.delay, T_s)  # [(u, duration), ...]; the last is c_{k-m}
     x_next = _advance(cfg, opts, x, inputs, theta, dist)
-    log = ca.vertcat(x, y, history[m], diag)
+    log = ca.vertcat(x, y, inputs[-1][0], diag)
     args, names = [s, ref, p, theta], ["s", "ref", "p", "theta"]
     if noise is not None:
         args.append(noise)

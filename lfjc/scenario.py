@@ -53,12 +53,13 @@ import numpy as np
 
 from lfjc import project
 from lfjc.config import ConfigError, parse_toml, read_config_text
+from lfjc.model.delay import MAX_DELAY
+from lfjc.model.disturbance import SHAPES as DISTURBANCE_SHAPES
+from lfjc.model.disturbance import shape_samples
 
 SCENARIO_DIR = project.project_or_packaged("configs") / "scenarios"
 SENSOR_PATHS = ("ideal", "rig")
 DISTURBANCE_KINDS = ("cart_force", "joint_force", "voltage")  # columns of the disturbance input
-DISTURBANCE_SHAPES = ("step", "ramp", "pulse")
-MAX_DELAY = 2.0
 
 
 @dataclass(frozen=True)
@@ -70,13 +71,10 @@ class Disturbance:
     duration: float = 0.0  # s
 
     def samples(self, t: np.ndarray) -> np.ndarray:
-        """The signal at the sample instants ``t`` (held over each sample)."""
+        """The signal at the sample instants ``t`` (held over each sample): the shape of
+        :mod:`lfjc.model.disturbance`, the one the virtual cart's generated C computes."""
         t = np.asarray(t, float)
-        if self.shape == "step":
-            return np.where(t >= self.time, self.amplitude, 0.0)
-        if self.shape == "pulse":
-            return np.where((t >= self.time) & (t < self.time + self.duration), self.amplitude, 0.0)
-        return self.amplitude * np.clip((t - self.time) / self.duration, 0.0, 1.0)
+        return shape_samples(self.shape, t, self.amplitude, self.time, self.duration).reshape(t.shape)
 
 
 @dataclass(frozen=True)

@@ -399,3 +399,54 @@ def test_encoder_and_dac_c_are_the_python_sensor_bit_for_bit(cfg, built):
     assert np.array_equal(c_out, quantize_voltage(clipped, hw.dac_bits, hw.dac_range))
     # the codes are whole multiples of the LSB, within half an LSB of the command
     assert np.all(np.abs(c_out - clipped) <= lsb / 2) and np.array_equal(c_out / lsb, np.round(c_out / lsb))
+
+
+def test_delay_line_c_is_the_simulators_delay_bit_for_bit(cfg, built):
+    """lfjc_delay_line (the delay an input) against lfjc.model.delay.delay_inputs with the
+    delay as a number, the form lfjc.loop.loop_sample compiles: which command, for how long."""
+    from lfjc.model.delay import delay_inputs
+    lib = built["double"].lib
+    fn = lib.lfjc_delay_line
+    D2 = ctypes.c_double * 2
+    fn.argtypes = [ctypes.c_double, D2, ctypes.c_double, D2, D2, D2]
+    T_s = cfg.sampling.T_s
+    rng = np.random.default_rng(13)
+    delays = [0.0, 0.25, 0.5, 0.999, 1.0, 1.3, 1.75, 2.0, *rng.uniform(0, 2, 50)]
+    for d in delays:
+        c, h1, h2 = rng.uniform(-10, 10, 3)
+        held_next, u, h = D2(), D2(), D2()
+        assert fn(c, D2(h1, h2), d, held_next, u, h) == 0
+        assert list(held_next) == [c, h1]
+        py = delay_inputs([c, h1, h2], float(d), T_s)
+        if len(py) == 1:  # a whole number of samples: the first segment has no length
+            py = [(u[0], 0.0)] + py
+        assert [(u[0], h[0]), (u[1], h[1])] == py, f"delay {d}: C {list(u)}, {list(h)}; Python {py}"
+    # the held commands shift through: c_k becomes c_{k-1}, then c_{k-2}
+    held, out = D2(0.0, 0.0), D2()
+    for k, ck in enumerate((1.0, 2.0, 3.0)):
+        assert fn(ck, held, 2.0, held, out, D2()) == 0
+        assert out[1] == (0.0 if k < 2 else 1.0)
+
+
+def test_disturbance_shapes_c_are_the_simulators_bit_for_bit(cfg, built):
+    """lfjc_disturbance_shape against lfjc.scenario.Disturbance.samples at the sample
+    instants, the switching instants themselves included."""
+    from lfjc.scenario import DISTURBANCE_SHAPES, Disturbance
+    lib = built["double"].lib
+    fn = lib.lfjc_disturbance_shape
+    fn.argtypes = [ctypes.c_int] + [ctypes.c_double] * 4 + [ctypes.POINTER(ctypes.c_double)]
+    T_s = cfg.sampling.T_s
+    rng = np.random.default_rng(14)
+    t = np.arange(6000) * T_s
+    v = ctypes.c_double()
+    for code, shape in enumerate(DISTURBANCE_SHAPES):
+        for amp, t0, dur in ((1.0, 3.0, 0.5), (-2.5, 0.0, 1.0), (0.7, 1.2345, 0.001), *rng.uniform(0.1, 4, (3, 3))):
+            tt = np.concatenate([t, [t0, t0 + dur, np.nextafter(t0, 0), np.nextafter(t0 + dur, 0)]])
+            py = Disturbance("cart_force", shape, float(amp), float(t0), float(dur)).samples(tt)
+            c = np.empty_like(tt)
+            for i, ti in enumerate(tt):
+                assert fn(code, ti, amp, t0, dur, ctypes.byref(v)) == 0
+                c[i] = v.value
+            assert np.array_equal(c, py), f"{shape}: max diff {np.abs(c - py).max():.3g}"
+            assert t0 == 0 or np.ptp(py) > 0  # the shape switches within the instants tested
+    assert fn(3, 0.0, 1.0, 0.0, 1.0, ctypes.byref(v)) != 0  # unknown shape

@@ -1,6 +1,6 @@
 """Scenarios on the C virtual cart: ``lfjc run --daq sim --scenario FILE`` simulates the same
 delay, mismatch, friction and disturbances as ``lfjc simulate --scenario FILE`` (the twin),
-from generated code (``lfjc_plant_step_f``)."""
+from generated code (``lfjc_plant_step_f``, ``lfjc_delay_line``, ``lfjc_disturbance_shape``)."""
 
 import json
 import shutil
@@ -21,7 +21,7 @@ pytestmark = pytest.mark.skipif(shutil.which("cmake") is None or shutil.which("g
                                 reason="firmware tests need cmake and gcc")
 
 DURATION = 10.0
-TOL = 1e-9  # m, the brief's agreement; the runs agree far closer (the same arithmetic)
+TOL = 1e-12  # m (the runs agree to 4e-16 m: the same generated shapes and delay line, RK4 in C)
 
 
 @pytest.fixture(scope="module")

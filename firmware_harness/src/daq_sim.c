@@ -18,6 +18,7 @@
 
 #include "lfjc_api.h"
 #include "lfjc_plant.h"
+#include "lfjc_scenario.h"
 #include "lfjc_sensor.h"
 
 /* Sensor jump: a slipped encoder, +5 cm on the cart. Below the position limit on
@@ -39,7 +40,7 @@ struct daq_handle {
     /* Scenario (NULL: nominal lfjc_plant_step, no delay). */
     const sim_scenario *sc;
     lfjc_real theta_f[LFJC_PLANT_NTHETA_F];
-    double hist[3];    /* commands in effect at samples k, k-1, k-2 (the delay line) */
+    lfjc_real held[LFJC_DELAY_NHOLD]; /* the delay line's storage: c_{k-1}, c_{k-2} */
     unsigned long long rng; /* noise generator state (splitmix64) */
     int have_spare;
     double spare;      /* second Box-Muller deviate */
@@ -111,31 +112,27 @@ static int fault_active(const daq_handle *h, daq_fault_kind kind, long k)
 }
 
 /* One period of a scenario's plant from sample j to j + 1 (lfjc/loop.py, loop_sample): the
- * command in effect at j joins the delay line; with delay d = m + f samples the plant sees
- * c_{j-m} over the period (f = 0), or c_{j-m-1} for f T_s and c_{j-m} for the rest; the
- * disturbance d(t_j) is held over the period. */
+ * command in effect at j joins the generated delay line (lfjc_delay_line, from
+ * lfjc/model/delay.py), which says which held command the plant sees for how long; the
+ * disturbance d(t_j) (lfjc_disturbance_shape, lfjc/model/disturbance.py) is held over the
+ * period. Only the line's storage is kept here. */
 static int advance_scenario(daq_handle *h, long j)
 {
     const sim_scenario *s = h->sc;
-    const int m = (int)floor(s->delay);
-    const double f = s->delay - (double)m;
     double d[3];
-    lfjc_real forces[2];
+    lfjc_real forces[2], u[2], dt[2];
     const lfjc_real vs = (lfjc_real)s->coulomb_velocity;
-    h->hist[2] = h->hist[1];
-    h->hist[1] = h->hist[0];
-    h->hist[0] = h->u_held;
-    scenario_disturbance(s, (double)j * LFJC_T_S, d);
+    int i;
+    if (lfjc_delay_line((lfjc_real)h->u_held, h->held, (lfjc_real)s->delay, h->held, u, dt) != 0 ||
+        scenario_disturbance(s, (double)j * LFJC_T_S, d) != 0)
+        return -1;
     forces[0] = (lfjc_real)d[0];
     forces[1] = (lfjc_real)d[1];
-    if (f == 0.0)
-        return lfjc_plant_step_f(h->x, (lfjc_real)(h->hist[m] + d[2]), h->theta_f, forces,
-                                 (lfjc_real)LFJC_T_S, vs, h->x);
-    if (lfjc_plant_step_f(h->x, (lfjc_real)(h->hist[m + 1] + d[2]), h->theta_f, forces,
-                          (lfjc_real)(f * LFJC_T_S), vs, h->x) != 0)
-        return -1;
-    return lfjc_plant_step_f(h->x, (lfjc_real)(h->hist[m] + d[2]), h->theta_f, forces,
-                             (lfjc_real)((1 - f) * LFJC_T_S), vs, h->x);
+    for (i = 0; i < 2; i++) /* a segment of no length would leave the state as it is */
+        if (dt[i] > 0 && lfjc_plant_step_f(h->x, (lfjc_real)(u[i] + d[2]), h->theta_f, forces, dt[i],
+                                           vs, h->x) != 0)
+            return -1;
+    return 0;
 }
 
 /* Advances the plant to the sample about to be read; returns its index or < 0. */

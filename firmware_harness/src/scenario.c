@@ -121,21 +121,17 @@ int scenario_load(const char *path, sim_scenario *s, char *err, size_t errlen)
     return 0;
 }
 
-void scenario_disturbance(const sim_scenario *s, double t, double out[3])
+int scenario_disturbance(const sim_scenario *s, double t, double out[3])
 {
     int i;
     out[0] = out[1] = out[2] = 0.0;
     for (i = 0; i < s->n_dist; i++) {
         const scn_disturbance *d = &s->dist[i];
-        double v;
-        if (d->shape == SCN_STEP) {
-            v = t >= d->time ? d->amplitude : 0.0;
-        } else if (d->shape == SCN_PULSE) {
-            v = t >= d->time && t < d->time + d->duration ? d->amplitude : 0.0;
-        } else {
-            double a = (t - d->time) / d->duration;
-            v = d->amplitude * (a < 0.0 ? 0.0 : a > 1.0 ? 1.0 : a);
-        }
-        out[d->kind] += v;
+        lfjc_real v;
+        if (lfjc_disturbance_shape((int)d->shape, (lfjc_real)t, (lfjc_real)d->amplitude, (lfjc_real)d->time,
+                                   (lfjc_real)d->duration, &v) != 0)
+            return -1;
+        out[d->kind] += (double)v;
     }
+    return 0;
 }

@@ -18,11 +18,13 @@
 #include <stddef.h>
 
 #include "lfjc_plant.h"
+#include "lfjc_scenario.h"
 
 #define SCN_MAX_DIST 32
 
 typedef enum { SCN_CART_FORCE = 0, SCN_JOINT_FORCE = 1, SCN_VOLTAGE = 2 } scn_kind;
-typedef enum { SCN_STEP, SCN_RAMP, SCN_PULSE } scn_shape;
+/* The generated shapes' codes (lfjc_scenario.h, lfjc/model/disturbance.py). */
+typedef enum { SCN_STEP = LFJC_DIST_STEP, SCN_RAMP = LFJC_DIST_RAMP, SCN_PULSE = LFJC_DIST_PULSE } scn_shape;
 
 typedef struct {
     scn_kind kind;
@@ -44,8 +46,9 @@ typedef struct {
 
 /* Reads and checks the file; returns 0, or -1 with a one-line message in err. */
 int scenario_load(const char *path, sim_scenario *s, char *err, size_t errlen);
-/* [cart force N, joint-cart force N, voltage offset V] at time t (held over the sample),
- * summed in file order as lfjc.scenario.Scenario.disturbance_samples does. */
-void scenario_disturbance(const sim_scenario *s, double t, double out[3]);
+/* [cart force N, joint-cart force N, voltage offset V] at time t (held over the sample): the
+ * generated shapes (lfjc_disturbance_shape) summed per kind in file order, as
+ * lfjc.scenario.Scenario.disturbance_samples does. Returns 0, or -1 if a shape fails. */
+int scenario_disturbance(const sim_scenario *s, double t, double out[3]);
 
 #endif
