@@ -106,6 +106,19 @@ def equivalent_mass(p):
     return p.M_c + p.eta_g * p.K_g**2 * p.J_m / p.r_mp**2
 
 
+def state_derivative(x_c, x_jc, v_c, v_jc, u, p):
+    """Paper eqs. 1-3 with volts as the input: ``(x_c', x_jc', v_c', v_jc')`` of the state and
+    the motor voltage ``u``. The plant's equations once, on numbers or CasADi symbols like
+    :func:`equivalent_mass`: ``lfjc.model.plant_rhs`` builds the simulated and generated plant
+    from them, and :func:`plant_modes` (the physical-plausibility check of a config) its
+    linearization."""
+    J_eq = equivalent_mass(p)
+    F_c = p.eta_g * p.K_g * p.K_t / (p.R_m * p.r_mp) * (p.eta_m * u - p.K_g * p.K_m * v_c / p.r_mp)
+    a_c = (-p.K_s * (x_c - x_jc) - p.B_eq * v_c + F_c) / J_eq
+    a_jc = (p.K_s * (x_c - x_jc) - p.B_eqjc * v_jc) / p.m_jc
+    return v_c, v_jc, a_c, a_jc
+
+
 # --- sections ----------------------------------------------------------------------------
 
 @dataclass(frozen=True)
@@ -601,19 +614,18 @@ def _check_dataclass(section: str, obj, path: str) -> None:
 # --- checks across sections ----------------------------------------------------------------
 
 def plant_modes(plant, K_s_factor=1.0, m_jc_factor=1.0, B_eq_extra=0.0, B_eqjc_extra=0.0):
-    """Eigenvalues (rad/s) of the linearized plant, ``x' = A x + B u`` (paper eqs. 1-3 with
-    volts as the input, shared/docs/plant-and-hardware.md). The factors and extra damping
-    describe the twin's mismatch and its linearized Coulomb friction."""
+    """Eigenvalues (rad/s) of the linearized plant, ``x' = A x + B u``: the columns of ``A``
+    are :func:`state_derivative` of the unit states at 0 V (the equations are linear and
+    vanish at rest). The factors and extra damping describe the twin's mismatch and its
+    linearized Coulomb friction."""
+    import types
+
     import numpy as np
 
-    K_s, m = plant.K_s * K_s_factor, plant.m_jc * m_jc_factor
-    J = plant.J_eq
-    b_c = plant.B_eq + B_eq_extra + plant.back_emf_damping
-    b_jc = plant.B_eqjc + B_eqjc_extra
-    A = np.array([[0.0, 0.0, 1.0, 0.0],
-                  [0.0, 0.0, 0.0, 1.0],
-                  [-K_s / J, K_s / J, -b_c / J, 0.0],
-                  [K_s / m, -K_s / m, 0.0, -b_jc / m]])
+    p = types.SimpleNamespace(**{f.name: getattr(plant, f.name) for f in dataclasses.fields(plant)})
+    p.K_s, p.m_jc = plant.K_s * K_s_factor, plant.m_jc * m_jc_factor
+    p.B_eq, p.B_eqjc = plant.B_eq + B_eq_extra, plant.B_eqjc + B_eqjc_extra
+    A = np.array([state_derivative(*np.eye(4)[i], 0.0, p) for i in range(4)], dtype=float).T
     return np.linalg.eigvals(A)
 
 

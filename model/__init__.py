@@ -16,6 +16,7 @@ import casadi as ca
 import numpy as np
 
 from lfjc.config import Config, PlantParams, equivalent_mass, load_config  # noqa: F401  (J_eq's one home)
+from lfjc.config import state_derivative  # the equations' one home (also the config's plausibility check)
 
 STATE_NAMES = ("x_c", "x_jc", "v_c", "v_jc")
 PARAM_NAMES = tuple(f.name for f in dataclasses.fields(PlantParams))
@@ -65,15 +66,12 @@ def plant_rhs(x, u, p, f=None):
     """Right-hand side of paper eqs. 1-3 with volts as the input.
 
     ``p`` is anything with the attributes of :class:`PlantParams` (numbers or CasADi
-    symbols); ``J_eq`` is :func:`equivalent_mass`. ``f`` (optional) are external generalized
+    symbols); the equations are :func:`lfjc.config.state_derivative` (in the base layer so the
+    config's plausibility check linearizes the same ones), ``J_eq`` is :func:`equivalent_mass`.
+    ``f`` (optional) are external generalized
     forces on the two carts, N (friction, disturbances): :func:`force_accelerations` is added.
     """
-    x_c, x_jc, v_c, v_jc = x[0], x[1], x[2], x[3]
-    J_eq = equivalent_mass(p)
-    F_c = p.eta_g * p.K_g * p.K_t / (p.R_m * p.r_mp) * (p.eta_m * u - p.K_g * p.K_m * v_c / p.r_mp)
-    a_c = (-p.K_s * (x_c - x_jc) - p.B_eq * v_c + F_c) / J_eq
-    a_jc = (p.K_s * (x_c - x_jc) - p.B_eqjc * v_jc) / p.m_jc
-    xdot = ca.vertcat(v_c, v_jc, a_c, a_jc)
+    xdot = ca.vertcat(*state_derivative(x[0], x[1], x[2], x[3], u, p))
     return xdot if f is None else xdot + force_accelerations(f, p)
 
 

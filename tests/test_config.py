@@ -147,13 +147,13 @@ def test_plant_modes_are_the_documented_ones(cfg):
     # coupled mode sqrt(K_s (1/J_eq + 1/m_jc)) = 37.7 rad/s undamped (plant-and-hardware.md)
     assert max(abs(lam)) == pytest.approx(37.1, abs=0.2)
     assert min(abs(lam)) < 1e-9  # the cart's position is an integrator
-    # the same as the model's own linearization (the config's check may not drift from it)
+    # the twin's mismatch factors act as the changed parameters would
     import numpy as np
-    from lfjc.model import linearize
-    for p in (cfg.plant, cfg.replace("plant", K_s=5e4, m_jc=0.05, B_eqjc=3.0, R_m=0.5).plant):
-        A = np.asarray(linearize(p)[0], float)
-        np.testing.assert_allclose(np.sort_complex(plant_modes(p)), np.sort_complex(np.linalg.eigvals(A)),
-                                   rtol=1e-9, atol=1e-9)
+    twin = plant_modes(cfg.plant, 1.5, 0.5, 2.0, 0.3)
+    changed = cfg.replace("plant", K_s=1.5 * cfg.plant.K_s, m_jc=0.5 * cfg.plant.m_jc,
+                          B_eq=cfg.plant.B_eq + 2.0, B_eqjc=cfg.plant.B_eqjc + 0.3).plant
+    np.testing.assert_allclose(np.sort_complex(twin), np.sort_complex(plant_modes(changed)), rtol=1e-12, atol=1e-12)
+    assert max(abs(twin)) > max(abs(lam)) * 1.2
 
 
 def test_a_spring_mode_above_nyquist_is_refused_for_simulate_and_codegen_alike(default_text, tmp_path, capsys):
