@@ -128,6 +128,45 @@ static int is_hex64(const char *s)
     return i == 64;
 }
 
+/* A path option's value (not empty) into *dst; -1 with the message in err. */
+static int take_path(const char *opt, const char *v, const char **dst, char *err, size_t errlen)
+{
+    if (v[0] == '\0') {
+        snprintf(err, errlen, "%s: empty path", opt);
+        return -1;
+    }
+    *dst = v;
+    return 0;
+}
+
+/* An option with two spellings: *dst = 0 for first, 1 for second; -1 with the message in err. */
+static int take_choice(const char *opt, const char *v, const char *first, const char *second, int *dst,
+                       char *err, size_t errlen)
+{
+    if (strcmp(v, first) == 0)
+        *dst = 0;
+    else if (strcmp(v, second) == 0)
+        *dst = 1;
+    else {
+        snprintf(err, errlen, "%s: '%s' is not %s or %s", opt, v, first, second);
+        return -1;
+    }
+    return 0;
+}
+
+/* A number in [lo, hi] into *dst; -1 with "OPT: 'V' is not WHAT in [lo, hi]UNIT" in err. */
+static int take_in_range(const char *opt, const char *v, double lo, double hi, const char *what,
+                         const char *unit, double *dst, char *err, size_t errlen)
+{
+    double d;
+    if (parse_double(v, &d) != 0 || d < lo || d > hi) {
+        snprintf(err, errlen, "%s: '%s' is not %s in [%g, %g]%s", opt, v, what, lo, hi, unit);
+        return -1;
+    }
+    *dst = d;
+    return 0;
+}
+
 int cli_parse(int argc, char **argv, fw_options *o, char *err, size_t errlen)
 {
     int i;
@@ -175,14 +214,10 @@ int cli_parse(int argc, char **argv, fw_options *o, char *err, size_t errlen)
         } else if (strcmp(a, "--controller") == 0) {
             o->controller = v;
         } else if (strcmp(a, "--reference") == 0) {
-            if (strcmp(v, "square") == 0)
-                o->shape = REF_SQUARE;
-            else if (strcmp(v, "sine") == 0)
-                o->shape = REF_SINE;
-            else {
-                snprintf(err, errlen, "--reference: '%s' is not square or sine", v);
+            int sine;
+            if (take_choice("--reference", v, "square", "sine", &sine, err, errlen) != 0)
                 return -1;
-            }
+            o->shape = sine ? REF_SINE : REF_SQUARE;
             o->reference = v;
         } else if (strcmp(a, "--frequency") == 0) {
             if (parse_double(v, &o->frequency_hz) != 0 || o->frequency_hz <= 0.0 ||
@@ -203,20 +238,11 @@ int cli_parse(int argc, char **argv, fw_options *o, char *err, size_t errlen)
             }
             have_duration = 1;
         } else if (strcmp(a, "--log") == 0) {
-            if (v[0] == '\0') {
-                snprintf(err, errlen, "--log: empty path");
+            if (take_path("--log", v, &o->log_path, err, errlen) != 0)
                 return -1;
-            }
-            o->log_path = v;
         } else if (strcmp(a, "--sensor") == 0) {
-            if (strcmp(v, "rig") == 0)
-                o->ideal = 0;
-            else if (strcmp(v, "ideal") == 0)
-                o->ideal = 1;
-            else {
-                snprintf(err, errlen, "--sensor: '%s' is not rig or ideal", v);
+            if (take_choice("--sensor", v, "rig", "ideal", &o->ideal, err, errlen) != 0)
                 return -1;
-            }
         } else if (strcmp(a, "--fault") == 0 && strncmp(v, "latency@", 8) == 0) {
             if (parse_latency_fault(v, o, err, errlen) != 0)
                 return -1;
@@ -226,57 +252,38 @@ int cli_parse(int argc, char **argv, fw_options *o, char *err, size_t errlen)
                 return -1;
             o->fault_text = v;
         } else if (strcmp(a, "--rig") == 0) {
-            if (v[0] == '\0') {
-                snprintf(err, errlen, "--rig: empty path");
+            if (take_path("--rig", v, &o->rig_path, err, errlen) != 0)
                 return -1;
-            }
-            o->rig_path = v;
         } else if (strcmp(a, "--report") == 0) {
-            if (v[0] == '\0') {
-                snprintf(err, errlen, "--report: empty path");
+            if (take_path("--report", v, &o->report_path, err, errlen) != 0)
                 return -1;
-            }
-            o->report_path = v;
         } else if (strcmp(a, "--pulse-volts") == 0) {
-            if (parse_double(v, &o->pulse_volts) != 0 || o->pulse_volts < 0.1 || o->pulse_volts > 2.0) {
-                snprintf(err, errlen, "--pulse-volts: '%s' is not a number in [0.1, 2] V", v);
+            if (take_in_range("--pulse-volts", v, 0.1, 2.0, "a number", " V",
+                              &o->pulse_volts, err, errlen) != 0)
                 return -1;
-            }
         } else if (strcmp(a, "--pulse-duration") == 0) {
-            if (parse_double(v, &o->pulse_s) != 0 || o->pulse_s < 0.01 || o->pulse_s > 1.0) {
-                snprintf(err, errlen, "--pulse-duration: '%s' is not a number in [0.01, 1] s", v);
+            if (take_in_range("--pulse-duration", v, 0.01, 1.0, "a number", " s",
+                              &o->pulse_s, err, errlen) != 0)
                 return -1;
-            }
         } else if (strcmp(a, "--max-displacement") == 0) {
-            if (parse_double(v, &o->max_displacement_m) != 0 || o->max_displacement_m < 0.005 ||
-                o->max_displacement_m > 0.1) {
-                snprintf(err, errlen, "--max-displacement: '%s' is not a number in [0.005, 0.1] m", v);
+            if (take_in_range("--max-displacement", v, 0.005, 0.1, "a number", " m",
+                              &o->max_displacement_m, err, errlen) != 0)
                 return -1;
-            }
         } else if (strcmp(a, "--scale-tolerance") == 0) {
-            if (parse_double(v, &o->scale_tolerance) != 0 || o->scale_tolerance < 1.1 || o->scale_tolerance > 10.0) {
-                snprintf(err, errlen, "--scale-tolerance: '%s' is not a factor in [1.1, 10]", v);
+            if (take_in_range("--scale-tolerance", v, 1.1, 10.0, "a factor", "",
+                              &o->scale_tolerance, err, errlen) != 0)
                 return -1;
-            }
         } else if (strcmp(a, "--home-method") == 0) {
-            if (strcmp(v, "centre") == 0)
-                o->home_end_stop = 0;
-            else if (strcmp(v, "end_stop") == 0)
-                o->home_end_stop = 1;
-            else {
-                snprintf(err, errlen, "--home-method: '%s' is not centre or end_stop", v);
+            if (take_choice("--home-method", v, "centre", "end_stop", &o->home_end_stop, err, errlen) != 0)
                 return -1;
-            }
         } else if (strcmp(a, "--half-travel") == 0) {
-            if (parse_double(v, &o->half_travel_m) != 0 || o->half_travel_m < 0.05 || o->half_travel_m > 0.5) {
-                snprintf(err, errlen, "--half-travel: '%s' is not a number in [0.05, 0.5] m", v);
+            if (take_in_range("--half-travel", v, 0.05, 0.5, "a number", " m",
+                              &o->half_travel_m, err, errlen) != 0)
                 return -1;
-            }
         } else if (strcmp(a, "--home-volts") == 0) {
-            if (parse_double(v, &o->home_volts) != 0 || o->home_volts < 0.2 || o->home_volts > 2.0) {
-                snprintf(err, errlen, "--home-volts: '%s' is not a number in [0.2, 2] V", v);
+            if (take_in_range("--home-volts", v, 0.2, 2.0, "a number", " V",
+                              &o->home_volts, err, errlen) != 0)
                 return -1;
-            }
         } else if (strcmp(a, "--max-consecutive-overruns") == 0 || strcmp(a, "--max-overruns") == 0) {
             long n;
             if (parse_count(v, &n) != 0) {
@@ -288,26 +295,14 @@ int cli_parse(int argc, char **argv, fw_options *o, char *err, size_t errlen)
             else
                 o->max_overruns = n;
         } else if (strcmp(a, "--gains") == 0) {
-            if (v[0] == '\0') {
-                snprintf(err, errlen, "--gains: empty path");
+            if (take_path("--gains", v, &o->gains_path, err, errlen) != 0)
                 return -1;
-            }
-            o->gains_path = v;
         } else if (strcmp(a, "--scenario") == 0) {
-            if (v[0] == '\0') {
-                snprintf(err, errlen, "--scenario: empty path");
+            if (take_path("--scenario", v, &o->scenario_path, err, errlen) != 0)
                 return -1;
-            }
-            o->scenario_path = v;
         } else if (strcmp(a, "--log-precision") == 0) {
-            if (strcmp(v, "schema") == 0)
-                o->full_precision = 0;
-            else if (strcmp(v, "full") == 0)
-                o->full_precision = 1;
-            else {
-                snprintf(err, errlen, "--log-precision: '%s' is not schema or full", v);
+            if (take_choice("--log-precision", v, "schema", "full", &o->full_precision, err, errlen) != 0)
                 return -1;
-            }
         } else if (strcmp(a, "--manifest-sha256") == 0) {
             if (!is_hex64(v)) {
                 snprintf(err, errlen, "--manifest-sha256: '%s' is not 64 hex digits", v);

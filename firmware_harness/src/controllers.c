@@ -6,6 +6,7 @@
 #include "lfjc_gdi.h"
 #include "lfjc_lqi.h"
 #include "lfjc_lqr.h"
+#include "name_list.h"
 
 union ctrl_state {
     lfjc_lqr_state lqr;
@@ -72,11 +73,8 @@ const char *ctrl_names(void)
     static char names[128];
     size_t i;
     if (names[0] == '\0')
-        for (i = 0; i < sizeof adapters / sizeof adapters[0]; i++) {
-            if (i > 0)
-                strncat(names, ", ", sizeof names - strlen(names) - 1);
-            strncat(names, adapters[i].name, sizeof names - strlen(names) - 1);
-        }
+        for (i = 0; i < sizeof adapters / sizeof adapters[0]; i++)
+            name_list_append(names, sizeof names, adapters[i].name);
     return names;
 }
 

@@ -4,6 +4,8 @@
 
 #include <string.h>
 
+#include "name_list.h"
+
 extern const daq_ops daq_sim_ops;
 #if LFJC_HAVE_QUANSER
 extern const daq_ops daq_quanser_ops;
@@ -49,10 +51,7 @@ const char *daq_names(void)
     static char names[128];
     size_t i;
     if (names[0] == '\0')
-        for (i = 0; i < sizeof registry / sizeof registry[0]; i++) {
-            if (i > 0)
-                strncat(names, ", ", sizeof names - strlen(names) - 1);
-            strncat(names, registry[i].name, sizeof names - strlen(names) - 1);
-        }
+        for (i = 0; i < sizeof registry / sizeof registry[0]; i++)
+            name_list_append(names, sizeof names, registry[i].name);
     return names;
 }
