@@ -20,7 +20,7 @@ extern "C" {
 /* The config's gains (those baked into lfjc_agdi_init/_step), initialiser for
  * lfjc_real[LFJC_AGDI_NP]. */
 #define LFJC_AGDI_P_DEFAULT { \
-    102.59, 2631.2, 45.305, 513.13, \
+    102.59, 2631.177025, 45.305, 513.13575625, \
     1.9229, 50.0, 50.0, 6.1433e-05, \
     1e-06, 1e-06, 1e-06, 4.2404, \
     0.0, 35.368, 13.323, 1.4581, \

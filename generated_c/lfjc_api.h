@@ -36,7 +36,7 @@ typedef struct { lfjc_real r, r_d1, r_d2, r_d3, r_d4; } lfjc_ref;
 #define LFJC_REF_AMPLITUDE       0.02                       /* m */
 #define LFJC_REF_OFFSET          0.0                        /* m */
 #define LFJC_REF_DURATION        10.0                       /* s */
-#define LFJC_CONFIG_SHA256       "7810500db2b7dcef2e4ad2501fbc2ada6e4aa303180e3ffa6bc3d656efdc5a8c" /* SHA-256 of the config file's bytes */
+#define LFJC_CONFIG_SHA256       "e491aa1d0150a04eb77380615de8439f21f203ae35b5876ef2db9acfe6c6e120" /* SHA-256 of the config file's bytes */
 #define LFJC_CASADI_VERSION      "3.8.2"                    /* CasADi that wrote the *_casadi.c files */
 
 #endif /* LFJC_API_H */

@@ -36,6 +36,7 @@ import time
 
 import numpy as np
 
+from lfjc.config import TwoLoopGains, critically_damped
 from lfjc.reference import reference_samples
 
 TUNING_SCENARIOS = ((0.25, 0.015), (0.15, 0.025))  # (Hz, m)
@@ -126,9 +127,9 @@ def objective(r) -> float:
 def _expand(g):
     """Critically damped loop polynomials from the sampled rate coefficients."""
     g = dict(g)
-    g["c2"] = g["c1"] ** 2 / 4
+    g["c2"] = critically_damped(g["c1"])
     g["c3"] = g.pop("c3_over_c1") * g["c1"]
-    g["c4"] = g["c3"] ** 2 / 4
+    g["c4"] = critically_damped(g["c3"])
     return g
 
 
@@ -260,8 +261,10 @@ def main(argv=None):
         cfg = cfg.replace("two_loop", **{key: value})
     gdi, agdi, summary = tune(cfg, a.samples1, a.samples2, a.refine1, a.refine2)
     print("[two_loop]")
+    print('damping = "critical"')
     for n, v in gdi.items():
-        print(f"{n} = {v:.6g}")
+        if n not in TwoLoopGains.DERIVED["critical"]:  # c2, c4: computed by the config
+            print(f"{n} = {v:.6g}")
     print("[agdi]")
     for n, v in agdi.items():
         print(f"{n} = {v:.6g}")

@@ -99,6 +99,13 @@ MAX_SAMPLES = 3_600_000          # an hour at 1 kHz: about 1.5 GB of results, a 
 MAX_PLANT_STEPS = 36_000_000     # samples x rk4_substeps: an hour at 1 kHz with 10 substeps
 
 
+def critically_damped(rate_gain):
+    """The error coefficient of a critically damped loop ``phi'' + a phi' + b phi = 0``:
+    ``b = a^2 / 4`` (a double pole at ``-a / 2``). The one home of the rule ``c2 = c1^2/4``,
+    ``c4 = c3^2/4``: ``[two_loop] damping = "critical"`` and ``lfjc.agdi_tuning`` use it."""
+    return rate_gain**2 / 4
+
+
 def equivalent_mass(p):
     """``J_eq = M_c + eta_g K_g^2 J_m / r_mp^2`` (kg), Quanser's equivalent mass of the cart:
     its own mass plus the rotor inertia seen through gearbox and pinion. ``p``: numbers or
@@ -261,7 +268,16 @@ class TwoLoopGains:
     Inner loop (cart -> volts): phi_i'' + c1 phi_i' + c2 phi_i = 0. Outer loop (joint cart ->
     cart command): phi_o'' + c3 phi_o' + c4 phi_o = 0, stacked with "cart at r" (weight w).
     Units below are those of the linear deviation (phi = e, in m).
+
+    ``damping = "critical"``: ``c2 = c1^2/4`` and ``c4 = c3^2/4`` are computed
+    (:func:`critically_damped`) and a file that gives them as well is refused; ``"free"``: both
+    are read from the file.
     """
+
+    # derived keys: {damping: {key: (source key, rule)}}
+    DERIVED_BY: typing.ClassVar[str] = "damping"
+    DERIVED: typing.ClassVar[dict] = {"critical": {"c2": ("c1", critically_damped), "c4": ("c3", critically_damped)},
+                                      "free": {}}
 
     # Gains: > 0 (stable error dynamics) and below what any allowed sample rate can hold
     # (10 kHz: 6.3e4 rad/s); whether a loop is stable at T_s is what `lfjc tune` checks
@@ -278,6 +294,8 @@ class TwoLoopGains:
     c4: float = bounded("1/s^2", 0.0, 1e10, "the error dynamics must be stable (> 0) and slower than "
                         "the 10 kHz highest sample rate ((6.3e4 rad/s)^2)", "outer loop, error coefficient",
                         lo_open=True)
+    damping: str = choice("critical", "free",
+                          doc="critical: c2 = c1^2/4, c4 = c3^2/4 computed; free: c2, c4 given")
     w: float = bounded("-", 0.0, 1e3, "a weight >= 0; above 1e3 the load row counts for less than 1e-6 "
                        "of the outer loop's cost", "outer-loop cart-priority weight (0 = load priority)")
     cart_row_reference: str = choice("shaped", "raw",
@@ -522,6 +540,7 @@ class Config:
             if key not in fields:
                 raise ConfigError(f"{self.path}: [{section}].{key}: unknown key")
             values[key] = _coerce(f"{self.path}: [{section}].{key}", value, hints[key], fields[key].metadata)
+        values.update(_derive_replaced(f"{self.path}: [{section}]", old, values))
         sec = dataclasses.replace(old, **values)
         if sec == old:
             return self
@@ -537,10 +556,46 @@ class Config:
         lines = []
         for name, sec in self.sections.items():
             lines.append(f"[{name}]")
+            derived = _derived_keys(type(sec), getattr(sec, getattr(sec, "DERIVED_BY", ""), None))
             for f in dataclasses.fields(sec):
-                lines.append(f"{f.name} = {_toml_value(getattr(sec, f.name))}")
+                if f.name not in derived:
+                    lines.append(f"{f.name} = {_toml_value(getattr(sec, f.name))}")
             lines.append("")
         return "\n".join(lines)
+
+
+def _derived_keys(cls, mode) -> dict:
+    """``{key: (source key, rule)}`` of the keys of section ``cls`` computed under the choice
+    ``mode`` of its ``DERIVED_BY`` field (empty for a section without derived keys)."""
+    return getattr(cls, "DERIVED", {}).get(mode, {})
+
+
+# a derived key given to Config.replace that agrees with its rule to this relative tolerance
+# keeps the rule (a bandwidth scaling c1 -> s c1, c2 -> s^2 c2); another value frees the keys
+DERIVED_RTOL = 1e-9
+
+
+def _derive_replaced(where: str, old, values: dict) -> dict:
+    """The derived keys of section ``old`` recomputed after the changes ``values``. A derived
+    key given among the changes with a value its rule does not give (``lfjc tune`` moves c2
+    on its own) switches the section to ``free`` (``damping = "free"``), so the file written
+    from the result (:meth:`Config.to_toml`) states that value once, and says it is free; a
+    config file that gives it under the rule is refused instead (:func:`build_section`)."""
+    by = getattr(type(old), "DERIVED_BY", None)
+    if by is None:
+        return {}
+    mode = values.get(by, getattr(old, by))
+    rules = _derived_keys(type(old), mode)
+    computed = {key: rule(values.get(src, getattr(old, src))) for key, (src, rule) in rules.items()}
+    if any(key in values and not math.isclose(values[key], v, rel_tol=DERIVED_RTOL) for key, v in computed.items()):
+        if by in values:
+            key = next(k for k, v in computed.items() if k in values and not math.isclose(values[k], v, rel_tol=DERIVED_RTOL))
+            raise ConfigError(f"{where}.{key}: computed from {rules[key][0]} ({by} = \"{mode}\"): "
+                              f"{values[key]!r} differs from {computed[key]!r}")
+        free = next(m for m, r in type(old).DERIVED.items() if not r)
+        # the keys not given keep following the rule for this change, then are free
+        return {by: free, **{k: v for k, v in computed.items() if k not in values}}
+    return computed
 
 
 def _toml_value(v) -> str:
@@ -712,11 +767,24 @@ def build_section(section: str, cls: type, table, path: str):
     for key in table:
         if key not in fields:
             raise ConfigError(f"{path}: [{section}].{key}: unknown key")
+    derived, by = {}, getattr(cls, "DERIVED_BY", None)
+    if by is not None:
+        if by not in table:  # before the keys it decides about
+            raise ConfigError(f"{path}: [{section}].{by}: missing key")
+        mode = _coerce(f"{path}: [{section}].{by}", table[by], hints[by], fields[by].metadata)
+        derived = _derived_keys(cls, mode)
     values = {}
     for name, f in fields.items():
+        if name in derived:
+            if name in table:
+                raise ConfigError(f"{path}: [{section}].{name}: computed from {derived[name][0]} ({by} = "
+                                  f"\"{mode}\"): remove the line, or set {by} = \"free\" to give it")
+            continue
         if name not in table:
             raise ConfigError(f"{path}: [{section}].{name}: missing key")
         values[name] = _coerce(f"{path}: [{section}].{name}", table[name], hints[name], f.metadata)
+    for name, (src, rule) in derived.items():
+        values[name] = rule(values[src])
     obj = cls(**values)
     _check_dataclass(section, obj, path)
     return obj

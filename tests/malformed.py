@@ -216,8 +216,16 @@ def bound_violations():
 
 def config_variants(default_text: str) -> list[tuple[str, object, str]]:
     """(name, config text or bytes, needle)."""
+    from lfjc.config import TwoLoopGains
     e = lambda *a: edit_config(default_text, *a)  # noqa: E731
-    v = [(f"{s}.{k}={val}", e(s, k, val), f"[{s}].{k}") for s, k, val, _ in bound_violations()]
+    # keys the default config computes (c2, c4 with damping = "critical") are given in a
+    # "free" config to test their bounds
+    derived = {("two_loop", k) for k in TwoLoopGains.DERIVED["critical"]}
+    free = edit_config(default_text, "two_loop", "damping", '"free"').replace(
+        "[two_loop]\n", "[two_loop]\n" + "".join(f"{k} = 1.0\n" for _, k in sorted(derived)), 1)
+    ef = lambda *a: edit_config(free, *a)  # noqa: E731
+    v = [(f"{s}.{k}={val}", (ef if (s, k) in derived else e)(s, k, val), f"[{s}].{k}")
+         for s, k, val, _ in bound_violations()]
     v += [
         # the cases of issue 14 and other single values
         ("offset=1e300", e("reference", "offset", "1e300"), "[reference].offset"),
@@ -239,6 +247,11 @@ def config_variants(default_text: str) -> list[tuple[str, object, str]]:
         ("K_s=array", e("plant", "K_s", "[363.0]"), "expected a number"),
         ("discrete=1", e("lqr", "discrete", "1"), "expected true or false"),
         ("prefilter=bogus", e("two_loop", "prefilter", '"bogus"'), "must be one of"),
+        ("damping=bogus", e("two_loop", "damping", '"bogus"'), "[two_loop].damping: must be one of"),
+        ("damping_missing", e("two_loop", "damping", None), "[two_loop].damping: missing key"),
+        ("c2_given_when_critical", default_text.replace("[two_loop]\n", "[two_loop]\nc2 = 2631.18\n", 1),
+         "[two_loop].c2: computed from c1"),
+        ("c2_missing_when_free", ef("two_loop", "c2", None), "[two_loop].c2: missing key"),
         ("boundary=sign", e("agdi", "boundary", '"sign"'), "must be one of"),
         ("deviation=int", e("two_loop", "deviation", "1"), "expected a string"),
         ("position_factor=5", e("two_loop", "prefilter_position_factor", "5.0"), "prefilter_position_factor"),

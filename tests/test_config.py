@@ -222,12 +222,47 @@ def test_special_files_are_refused_as_configs(tmp_path):
             load_config(p)
 
 
-def test_derived_gains_are_stored_rounded_so_computing_them_would_change_numbers(cfg):
-    """c2 = c1^2/4 and c4 = c3^2/4 (lfjc/agdi_tuning.py) hold only to the 5 digits the
-    config stores; computing them instead would change every GDI/AGDI number."""
+def test_critical_damping_computes_c2_c4_and_free_reads_them(cfg, default_text):
+    """damping = "critical": c2 = c1^2/4, c4 = c3^2/4 exactly (one rule, lfjc.config);
+    "free": the stored values, which for the 2026-12-13 defaults differ in the 5th digit."""
+    from lfjc.config import PROJECT_ROOT, critically_damped, load_config
     t = cfg.two_loop
-    assert t.c2 == pytest.approx(t.c1**2 / 4, rel=1e-4) and t.c2 != t.c1**2 / 4
-    assert t.c4 == pytest.approx(t.c3**2 / 4, rel=1e-4) and t.c4 != t.c3**2 / 4
+    assert t.damping == "critical"
+    assert (t.c2, t.c4) == (critically_damped(t.c1), critically_damped(t.c3)) == (t.c1**2 / 4, t.c3**2 / 4)
+    old = load_config(PROJECT_ROOT / "configs/tuning/defaults_2026-12-13.toml").two_loop
+    assert old.damping == "free" and (old.c2, old.c4) == (12822.0, 2500.5)
+    assert old.c2 != old.c1**2 / 4 and old.c2 == pytest.approx(old.c1**2 / 4, rel=1e-4)
+    free = default_text.replace('\ndamping = "critical"', '\ndamping = "free"', 1).replace(
+        "[two_loop]\n", "[two_loop]\nc2 = 2000.0\nc4 = 500.0\n", 1)
+    f = parse_config(free, "f.toml").two_loop
+    assert (f.c1, f.c2, f.c3, f.c4) == (t.c1, 2000.0, t.c3, 500.0)
+    # the file written back does not give the derived keys, and reads back the same
+    assert "c2 =" not in cfg.to_toml() and "c2 = 2000.0" in parse_config(free, "f.toml").to_toml()
+    assert parse_config(cfg.to_toml(), "t.toml").two_loop == t
+
+
+def test_derived_gains_given_twice_are_refused(cfg, default_text):
+    text = default_text.replace("[two_loop]\n", "[two_loop]\nc4 = 513.13\n", 1)
+    with pytest.raises(ConfigError, match=r'\[two_loop\]\.c4: computed from c3 \(damping = "critical"\)'):
+        parse_config(text, "c.toml")
+    # replace: a new c1 moves c2; a c2 that follows the rule (a bandwidth scaling) is
+    # accepted, another one refused; switching to "free" keeps the values and frees them
+    t = cfg.two_loop
+    r = cfg.replace("two_loop", c1=2 * t.c1).two_loop
+    assert (r.c2, r.c4) == ((2 * t.c1) ** 2 / 4, t.c4)
+    s = cfg.replace("two_loop", c1=t.c1 * 0.7, c2=t.c2 * 0.49, c3=t.c3 * 0.7, c4=t.c4 * 0.49).two_loop
+    assert s.c2 == pytest.approx(t.c2 * 0.49, rel=1e-12)
+    # a c2 off the rule (lfjc tune moves it on its own) frees the section: the file written
+    # from it says damping = "free" and gives c2, c4 once
+    off = cfg.replace("two_loop", c2=t.c2 * 1.01)
+    assert (off.two_loop.damping, off.two_loop.c2, off.two_loop.c4) == ("free", t.c2 * 1.01, t.c4)
+    assert parse_config(off.to_toml(), "off.toml").two_loop == off.two_loop
+    with pytest.raises(ConfigError, match=r"\[two_loop\]\.c2: computed from c1"):
+        cfg.replace("two_loop", damping="critical", c2=t.c2 * 1.01)
+    fr = cfg.replace("two_loop", damping="free", c2=1000.0).two_loop
+    assert (fr.damping, fr.c2, fr.c4) == ("free", 1000.0, t.c4)
+    back = cfg.replace("two_loop", damping="free", c2=1000.0).replace("two_loop", damping="critical").two_loop
+    assert back == t
 
 
 def test_lqr_design_is_a_checked_choice(default_text):

@@ -146,7 +146,7 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a7=(a4*a7);
   a6=(a6+a7);
   a5=(a5+a6);
-  a6=58.78766f;
+  a6=58.787388f;
   a5=(a5+a6);
   a0=(a4*a0);
   a1=(a4*a1);
@@ -297,7 +297,7 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a20=(a00*a19);
   a12=(a12+a20);
   a02=(a02+a12);
-  a12=29.39383f;
+  a12=29.393694f;
   a02=(a02+a12);
   a12=2.4544518f;
   a20=-363.0f;
@@ -407,7 +407,7 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a11=casadi_fmin(a11,a23);
   a35=(a35+a11);
   a34=(a34-a35);
-  a35=513.13f;
+  a35=513.13574f;
   a23=(a32-a14);
   a23=(a35*a23);
   a34=(a34+a23);
@@ -528,7 +528,7 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a10=(a04-a10);
   a34=(a26*a10);
   a21=(a21+a34);
-  a34=2631.2f;
+  a34=2631.177f;
   a22=(a22*a03);
   a42=(a42+a22);
   a42=(a01-a42);

@@ -20,7 +20,7 @@ extern "C" {
 /* The config's gains (those baked into lfjc_gdi_init/_step), initialiser for
  * lfjc_real[LFJC_GDI_NP]. */
 #define LFJC_GDI_P_DEFAULT { \
-    102.59f, 2631.2f, 45.305f, 513.13f, \
+    102.59f, 2631.177f, 45.305f, 513.13574f, \
     1.9229f, 50.0f, 50.0f, 6.1433e-05f, \
     1e-06f, 1e-06f, 1e-06f, 4.2404f, \
     0.0f, 35.368f, 13.323f, 1.4581f, \

@@ -139,7 +139,7 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a7=(a4*a7);
   a6=(a6+a7);
   a5=(a5+a6);
-  a6=58.57909f;
+  a6=58.578823f;
   a5=(a5+a6);
   a0=(a4*a0);
   a1=(a4*a1);
@@ -277,7 +277,7 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a16=(a00*a15);
   a12=(a12+a16);
   a02=(a02+a12);
-  a12=58.57909f;
+  a12=58.578823f;
   a02=(a02+a12);
   a12=2.4544518f;
   a16=-363.0f;
@@ -387,7 +387,7 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a11=casadi_fmin(a11,a19);
   a31=(a31+a11);
   a30=(a30-a31);
-  a31=513.13f;
+  a31=513.13574f;
   a19=(a28-a14);
   a19=(a31*a19);
   a30=(a30+a19);
@@ -508,7 +508,7 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a10=(a04-a10);
   a30=(a22*a10);
   a17=(a17+a30);
-  a30=2631.2f;
+  a30=2631.177f;
   a18=(a18*a03);
   a38=(a38+a18);
   a38=(a01-a38);
