@@ -120,3 +120,75 @@ def test_bad_overlay(tmp_path):
     assert r.returncode == 2
     assert r.stderr.startswith("lfjc: error:") and len(r.stderr.strip().splitlines()) == 1
     assert not out.exists()
+
+
+# --- the search for an alive adaptive term (lfjc.ablation.alive_search) ---------------------
+
+def test_search_gains_resolve_the_resting_gain_and_a_fixed_outer_gain():
+    from lfjc.ablation import SEARCH_BOX, search_gains
+    u = {k: math.sqrt(a * b) for k, (a, b) in SEARCH_BOX["plestan"].items()}
+    g = search_gains("plestan", u)
+    assert g["plestan_floor_i"] == pytest.approx(u["rest_i"] * u["epsilon_i"])
+    assert g["plestan_max_i"] >= max(u["max_over_eps_i"] * u["epsilon_i"], 2 * g["plestan_floor_i"])
+    # the outer gain is not searched: |S_o| always inside a 100 m/s band, K_o at its floor
+    assert g["plestan_band_o"] == 100.0 and g["plestan_max_o"] == 2 * g["plestan_floor_o"]
+    assert not any(k.startswith(("rest_", "max_over_eps_")) for k in g)
+    up = {k: math.sqrt(a * b) for k, (a, b) in SEARCH_BOX["paper"].items()}
+    gp = search_gains("paper", up)
+    assert gp["eta_i"] == pytest.approx(up["rest_i"] * up["epsilon_i"]) and gp["C_hat0_i"] == 0.0
+
+
+@pytest.fixture(scope="module")
+def alive_overlay(cfg):
+    """The overlay the search found (configs/tuning/agdi_alive_plestan.toml) on the shipped config."""
+    from lfjc.ablation import load_overlay
+    from lfjc.config import PROJECT_ROOT
+    return load_overlay(cfg, PROJECT_ROOT / "configs" / "tuning" / "agdi_alive_plestan.toml")
+
+
+def test_alive_overlay_meets_the_targets_its_file_states_and_loses_margin_when_risen(cfg, alive_overlay):
+    """What configs/tuning/agdi_alive_plestan.toml says of itself: alive (>= 10x, back within
+    2 s), matched rejection within 10 %, and with the gain risen the rig loop with one sample
+    of delay keeps less than one further sample of delay margin (why it is not shipped)."""
+    from lfjc.ablation import Runner, Variant, alive_test, risen_margins, run_metrics, scenario_files
+    c = alive_overlay
+    assert c.agdi.adaptation == "plestan"
+    v = Variant("alive", "agdi", c)
+    runner = Runner()
+    a = alive_test(runner, v, c)
+    assert a["i"]["alive"] and a["i"]["rise"] >= 10 and a["i"]["return_s"] <= 2.0, a["i"]
+    scen = {s.name: s for s in scenario_files()}
+    m = {n: run_metrics(*runner.run(v, scen[n]), c) for n in ("nominal", "cart_force_step")}
+    for k in ("itae_xc", "itae_xjc"):
+        assert m["cart_force_step"][k] / m["nominal"][k] <= 1.10, (k, m)
+    assert m["cart_force_step"]["C_hat_i"]["at_max"] < 0.05
+    mg = risen_margins(c, "plestan", {}, a)
+    assert mg["rest"]["targets_met"]
+    assert mg["risen_gains"]["plestan_floor_i"] == pytest.approx(a["i"]["C_peak"])
+    assert not mg["risen"]["targets_met"] and mg["risen"]["delay_margin_samples"] < 1.0
+    # the shipped law (paper adaptation, dead): its risen gain moves the margins by < 1 %
+    shipped = risen_margins(cfg, "paper", {}, alive_test(runner, Variant("s", "agdi", cfg), cfg))
+    assert shipped["risen"]["targets_met"]
+    assert shipped["risen"]["modulus_margin"] == pytest.approx(shipped["rest"]["modulus_margin"], rel=0.01)
+
+
+def test_alive_search_small_run_structure(cfg):
+    from lfjc.ablation import alive_search
+    r = alive_search(cfg, samples=2, seed=0, keep=1, refine=0, box_overrides={"rest_o": (0.01, 0.5)})
+    assert set(r["laws"]) == {"paper", "plestan"} and r["box"]["plestan"]["rest_o"] == (0.01, 0.5)
+    for law, pts in r["laws"].items():
+        assert len(pts) == 2
+        full = [p for p in pts if "targets" in p]
+        assert len(full) == 1
+        p = full[0]
+        assert set(p["targets"]) == {"alive_inner", "alive_outer", "rejection", "bounded", "margins_at_rest"}
+        assert p["feasible"] == (p["completed"] and all(v for k, v in p["targets"].items() if k != "alive_outer"))
+        assert len(p["at_max"]) == 9 and p["margins"]["rest"]["stable"] in (True, False)
+
+
+def test_search_cli_bad_box_is_an_error(tmp_path):
+    out = tmp_path / "s.json"
+    r = subprocess.run([sys.executable, "-m", "lfjc.ablation", "--out", str(out), "--box", "nope=1:2"],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and not out.exists()
+    assert r.stderr.startswith("lfjc: error: --box nope=1:2") and r.stderr.count("\n") == 1

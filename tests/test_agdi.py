@@ -124,7 +124,8 @@ def test_scaled_inverse_projection_stays_in_unit_interval(loops):
 @pytest.mark.parametrize("freeze", [True, False])
 def test_adaptive_gains_stay_bounded_and_finite_under_long_saturation(cfg, freeze):
     # a 0.25 m square wave, unshaped, with fast adaptation: the voltage sits at its limit
-    c = cfg.replace("two_loop", prefilter="none").replace("agdi", freeze_on_saturation=freeze)
+    # the paper's adaptation (C_hat in [0, C_hat_max]), whatever law the config ships
+    c = cfg.replace("two_loop", prefilter="none").replace("agdi", freeze_on_saturation=freeze, adaptation="paper")
     law = build_controller("agdi", c)
     p = with_gains(law, k2=1e3, k4=1e3, eta_i=5.0, eta_o=5.0, C_hat_max_o=50.0, C_hat_max_i=20.0)
     res = ClosedLoop(c, law, "ideal").run("square", 60.0, frequency=0.5, amplitude=0.25, p=p)

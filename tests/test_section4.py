@@ -57,7 +57,8 @@ class Section4:
     """The Section 4 runs of one law (the law, or one of its mutations)."""
 
     def __init__(self, cfg, mutations=()):
-        self.cfg = cfg.replace("two_loop", prefilter="none")
+        # Section 4 is about the paper's adaptation (eqs. 28-29), whatever law the config ships
+        self.cfg = cfg.replace("two_loop", prefilter="none").replace("agdi", adaptation="paper")
         self.law = build_two_loop(self.cfg, True, mutations=mutations)
         self.loop = ClosedLoop(self.cfg, self.law, "ideal")
         theta = param_vector(self.cfg).copy()
@@ -316,9 +317,9 @@ def test_sliding_dynamics_of_eq_32_hold_along_the_run(law_s4):
 
 @pytest.fixture(scope="module")
 def quadratic(cfg):
-    """The default law with the paper's quadratic deviation n e^2 on the nominal plant (sine,
+    """The default law, paper adaptation, with the paper's quadratic deviation n e^2 on the nominal plant (sine,
     30 s): the inner loop's N_i = 2 n e_i N_lin vanishes at the target."""
-    c = cfg.replace("two_loop", deviation="quadratic")
+    c = cfg.replace("two_loop", deviation="quadratic").replace("agdi", adaptation="paper")
     law = build_two_loop(c, True)
     loop = ClosedLoop(c, law, "ideal")
 
