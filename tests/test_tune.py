@@ -47,6 +47,11 @@ def test_tune_two_loop_maps_every_tuned_gain_to_its_config_key(cfg):
     np.testing.assert_allclose(law.p, r.p, rtol=1e-12)
     assert r.cost < r.cost0, (r.cost, r.cost0)  # three iterations must improve on the start
     assert all(k.split(".")[0] in ("two_loop", "agdi") for k in r.keys)
+    # damping = "critical": c2 and c4 follow c1 and c3 (not tuned), and the tuned config keeps the rule
+    assert cfg.two_loop.damping == "critical" and {"two_loop.c1", "two_loop.c3"} <= set(r.keys)
+    assert not {"two_loop.c2", "two_loop.c4"} & set(r.keys)
+    t = tuned_cfg.two_loop
+    assert t.damping == "critical" and t.c1 != cfg.two_loop.c1 and (t.c2, t.c4) == (t.c1**2 / 4, t.c3**2 / 4)
     held = [n for n, v in zip(law.param_names, build_controller("gdi", cfg).p) if v == 0]
     assert sorted(r.held) == sorted(held)
 
@@ -58,6 +63,7 @@ def test_bad_bounds_are_one_line_errors(tmp_path, capsys):
     assert "outside its bounds" in _one_line_error(capsys, base + ["--bound", "c1=1:2"])
     assert "NAME=LO:HI" in _one_line_error(capsys, base + ["--bound", "c1:1:2"])
     assert "no gain" in _one_line_error(capsys, base + ["--bound", "nope=1:2"])
+    assert 'computed from c1 (damping = "critical")' in _one_line_error(capsys, base + ["--bound", "c2=1000:5000"])
     assert not (tmp_path / "t.toml").exists()
 
 

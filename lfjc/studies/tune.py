@@ -33,6 +33,8 @@ Tuning parameters (the same rule for every controller, each mapped to one config
   and ``[agdi]``) whose default is non-zero, bounded ``[v0 / F, v0 F]`` (``F`` =
   ``--bound-factor``, default 10) and optimized in ``log(v / v0)``. Gains whose default is
   0 are held unless given explicit bounds (``--bound NAME=LO:HI``, optimized linearly).
+  Gains a config rule derives (``[two_loop] damping = "critical"``: c2, c4) follow their
+  source gain inside the graph and are not tuned.
 * LQR: the Bryson budgets ``position_budget`` and ``velocity_budget`` of ``[lqr]``, with
   ``K`` from the discrete Riccati equation *inside* the differentiated graph (structure-
   preserving doubling, 30 iterations, checked against scipy). ``voltage_budget`` is held:
@@ -127,14 +129,37 @@ def _bounds(names, v0, factor, explicit):
     return free, np.array(lo), np.array(hi), np.array(logs, bool), held
 
 
+def _derived_gains(cfg, names, keys_all, explicit) -> dict:
+    """{index of a derived gain: (index of its source gain, rule)} of the config's derivation
+    rules (``[two_loop] damping = "critical"``: c2 from c1, c4 from c3): those gains are not
+    tuned but follow their source, so the tuned config keeps its rule."""
+    out = {}
+    for j, (sec, key) in enumerate(keys_all):
+        section = getattr(cfg, sec)
+        rules = getattr(section, "DERIVED", {}).get(getattr(section, getattr(section, "DERIVED_BY", ""), None), {})
+        if key in rules:
+            src, rule = rules[key]
+            if key in explicit:
+                raise TuneError(f"--bound {key}: [{sec}].{key} is computed from {src} "
+                                f'({section.DERIVED_BY} = "{getattr(section, section.DERIVED_BY)}"); '
+                                f"bound {src}, or tune a config with the rule off")
+            out[j] = (names.index(src), rule)
+    return out
+
+
 def two_loop_parameterization(cfg, law: ControllerLaw, factor: float, explicit: dict) -> Parameterization:
     names = list(law.param_names)
     keys_all = [(_section_of(cfg, n), n) for n in names]
-    free, lo, hi, logs, held = _bounds(names, law.p, factor, explicit)
+    derived = _derived_gains(cfg, names, keys_all, explicit)
+    tunable = [j for j in range(len(names)) if j not in derived]
+    sub, lo, hi, logs, held = _bounds([names[j] for j in tunable], law.p[tunable], factor, explicit)
+    free = [tunable[k] for k in sub]
     v = ca.SX.sym("v", len(free))
     p = ca.SX(ca.DM(law.p))
     for k, j in enumerate(free):
         p[j] = v[k]
+    for j, (src, rule) in derived.items():
+        p[j] = rule(p[src])
     return Parameterization([keys_all[j] for j in free], law.p[free].copy(), lo, hi, logs,
                             ca.Function("p_of_v", [v], [p]), held)
 
