@@ -7,7 +7,9 @@ twin_metrics.json). Prints, per controller: the margins of the rig loop with one
 delay (`lfjc margins --sensor rig --delay 1`) and the worst over the nominal and 8 plants of
 the +-20 % box (lfjc.studies.tune.worst_margins, seed 0); the RMS voltage over the last 2 s of the twin's
 sine run; the time the twin's square-wave command spends at the voltage limit later than
-0.3 s after a step; the twin-to-ideal ITAE ratios.
+0.3 s after a step; the twin-to-ideal ITAE ratios. LQI, which `lfjc twin-compare` does not run
+(its tables stand beside the paper's three controllers), is run here on the same twin
+(configs/twin_rig.toml, the twin-compare default: pass TWIN_DIR made without --twin/--scenario).
 """
 import csv
 import json
@@ -26,7 +28,23 @@ metrics = json.loads((out / "twin_metrics.json").read_text())["metrics"]
 lim = cfg.limits.voltage_limit
 
 
+def _lqi_runs():
+    from lfjc.sim.twin import apply_twin_overlay, default_twin_overlay
+    from lfjc.studies.twin_compare import run_twin_compare
+    runs = run_twin_compare(apply_twin_overlay(cfg, default_twin_overlay()), controllers=("lqi",))
+    for (ctrl, ref), cell in runs.items():
+        for kind in ("ideal", "twin"):
+            metrics[f"{ctrl}/{ref}/{kind}"] = cell[kind][1]
+    return {ref: runs[("lqi", ref)]["twin"][0] for ref in ("square", "sine")}
+
+
+lqi_twin = _lqi_runs()
+
+
 def log(ctrl, ref):
+    if ctrl == "lqi":
+        res = lqi_twin[ref]
+        return {"t": res.t, "r": res.ref[:, 0], "u": np.asarray(res.u).reshape(len(res.t), -1)[:, 0]}
     with open(out / f"twin_{ctrl}_{ref}.csv") as f:
         rows = list(csv.DictReader(f))
     return {k: np.array([float(r[k]) for r in rows]) for k in ("t", "r", "u")}
@@ -36,7 +54,7 @@ def fmt(v, spec=".3g"):
     return "n/a" if v is None else ("inf" if v == float("inf") else f"{v:{spec}}")
 
 
-for ctrl in ("lqr", "gdi", "agdi"):
+for ctrl in ("lqr", "gdi", "agdi", "lqi"):
     m = analyze(cfg, ctrl, "rig", 1, exact_delay=False)
     w = worst_margins(cfg, ctrl, plant_configs(cfg, 8, 0))
     s = log(ctrl, "sine")
