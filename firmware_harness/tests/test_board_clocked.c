@@ -303,8 +303,9 @@ static void test_fault_ends_at_zero(void)
 {
     result r;
     run(&r, "bc_fault.csv", "1.0", NULL, NULL, "hil_task_read_write@100");
-    CHECK(reason_is(&r, "daq_read_error") && num(&r, "stop_step") == 100.0, "fault: exit %d: %s", r.rc,
-          r.err ? r.err : "");
+    /* the 100th task read fails; periods the host itself missed before it move the step on */
+    CHECK(reason_is(&r, "daq_read_error") && num(&r, "stop_step") == 100.0 + num(&r, "skipped_periods"),
+          "fault: exit %d: %s (skipped %g)", r.rc, r.err ? r.err : "", num(&r, "skipped_periods"));
     CHECK(ends_stop_delete_zero(&r.t), "fault: does not end task stop -> delete -> 0 V -> close");
     passed++;
     free_result(&r);
