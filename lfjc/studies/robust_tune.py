@@ -67,8 +67,8 @@ from lfjc.sim.diffsim import DiffSim
 from lfjc.studies.margins import (TARGET_MODULUS_MARGIN, ControllerModel, _series, controller_linearization,
                           delayed_plant_matrices, sensor_matrices)
 from lfjc.model import PARAM_NAMES, param_vector
-from lfjc.studies.tune import (ACCEPTABLE_OBJ_CHANGE, ACCEPTABLE_TOL, TuneError, _GuardedObjective, _mix,
-                       lqr_gain_expr, sample_plants, worst_margins)
+from lfjc.studies.tune import (ACCEPTABLE_OBJ_CHANGE, ACCEPTABLE_TOL, BestIterate, TuneError, _GuardedObjective,
+                               _mix, lqr_gain_expr, sample_plants, worst_margins)
 
 CONTROLLERS = ("lqr", "gdi", "agdi")
 MARGIN_SENSOR = "rig"
@@ -289,51 +289,6 @@ class RobustResult:
     evaluations: dict = field(default_factory=dict)
 
 
-class _BestFeasible(ca.Callback):
-    """IPOPT iteration callback: the lowest-cost iterate whose constraints hold (to ``tol``)."""
-
-    def __init__(self, nx, ng, g_lo, y0, f0, feasible0, tol=1e-9):
-        ca.Callback.__init__(self)
-        self.nx, self.ng, self.g_lo, self.tol = nx, ng, np.asarray(g_lo, float), tol
-        self.y, self.f = np.array(y0, float), (float(f0) if feasible0 else math.inf)
-        self.k = -1
-        self.construct("lfjc_robust_best", {})
-
-    def get_n_in(self):
-        return ca.nlpsol_n_out()
-
-    def get_n_out(self):
-        return 1
-
-    def get_name_in(self, i):
-        return ca.nlpsol_out(i)
-
-    def get_name_out(self, i):
-        return "ret"
-
-    def get_sparsity_in(self, i):
-        n = ca.nlpsol_out(i)
-        if n == "f":
-            return ca.Sparsity.scalar()
-        if n in ("x", "lam_x"):
-            return ca.Sparsity.dense(self.nx)
-        if n in ("g", "lam_g"):
-            return ca.Sparsity.dense(self.ng)
-        return ca.Sparsity(0, 0)
-
-    def offer(self, y, f, g):
-        if math.isfinite(f) and f < self.f and np.all(g >= self.g_lo - self.tol):
-            self.y, self.f = np.array(y, float), f
-
-    def eval(self, arg):
-        d = dict(zip(ca.nlpsol_out(), arg))
-        self.offer(np.array(d["x"]).ravel(), float(d["f"]), np.array(d["g"]).ravel())
-        self.k += 1
-        if getattr(self, "progress", None) is not None:
-            self.progress(self.k, float(d["f"]), self.f)
-        return [0]
-
-
 def robust_tune(cfg, controller: str, n: int = 8, seed: int = 0, scenarios=(), reference: str = "both",
                 w_xc: float = 1.0, max_iter: int = 40, max_wall_s: float = 110.0, duration: float | None = None,
                 modulus: float = TARGET_MODULUS_MARGIN, box: float = DEFAULT_BOX, backend: str | None = None,
@@ -431,7 +386,9 @@ def robust_tune(cfg, controller: str, n: int = 8, seed: int = 0, scenarios=(), r
                       "acceptable_iter": 5, "acceptable_obj_change_tol": ACCEPTABLE_OBJ_CHANGE,
                       "print_level": 5 if verbose else 0, "sb": "yes"},
             "print_time": verbose, "show_eval_warnings": False}
-    best = _BestFeasible(ny, g_lo.size, g_lo, y0, c0, bool(np.all(g0 >= g_lo)))
+    tol = 1e-9
+    best = BestIterate(ny, g_lo.size, lambda g: bool(np.all(g >= g_lo - tol)), y0,
+                       c0 if np.all(g0 >= g_lo) else math.inf, name="lfjc_robust_best")
     best.progress = progress
     opts["iteration_callback"] = best
     lb = -math.log(box) * np.ones(ny)

@@ -335,15 +335,17 @@ class _ObjectiveGradient(ca.Callback):
         return [ca.DM(self.obj.gradient(arg[0])).T]
 
 
-class _BestIterate(ca.Callback):
-    """IPOPT iteration callback keeping the lowest-cost iterate that satisfies the
-    inequality constraints."""
+class BestIterate(ca.Callback):
+    """IPOPT iteration callback keeping the lowest-cost iterate whose constraints hold
+    (``feasible(g)``); it starts from ``y0`` with cost ``f0`` (``inf`` when the start is not
+    feasible). Used by :func:`tune` and :func:`lfjc.studies.robust_tune.robust_tune`."""
 
-    def __init__(self, nx, ng, g_hi, y0, c0):
+    def __init__(self, nx, ng, feasible, y0, f0, name="lfjc_tune_best"):
         ca.Callback.__init__(self)
-        self.nx, self.ng, self.g_hi = nx, ng, g_hi
-        self.y, self.f = np.array(y0, float), float(c0)
-        self.construct("lfjc_tune_best", {})
+        self.nx, self.ng, self.feasible = nx, ng, feasible
+        self.y, self.f = np.array(y0, float), float(f0)
+        self.k = -1
+        self.construct(name, {})
 
     def get_n_in(self):
         return ca.nlpsol_n_out()
@@ -359,7 +361,7 @@ class _BestIterate(ca.Callback):
 
     def get_sparsity_in(self, i):
         n = ca.nlpsol_out(i)
-        if n in ("f",):
+        if n == "f":
             return ca.Sparsity.scalar()
         if n in ("x", "lam_x"):
             return ca.Sparsity.dense(self.nx)
@@ -368,13 +370,13 @@ class _BestIterate(ca.Callback):
         return ca.Sparsity(0, 0)
 
     def offer(self, y, f, g):
-        if math.isfinite(f) and f < self.f and np.all(g <= self.g_hi):
+        if math.isfinite(f) and f < self.f and self.feasible(g):
             self.y, self.f = np.array(y, float), f
 
     def eval(self, arg):
         d = dict(zip(ca.nlpsol_out(), arg))
         self.offer(np.array(d["x"]).ravel(), float(d["f"]), np.array(d["g"]).ravel())
-        self.k = getattr(self, "k", -1) + 1
+        self.k += 1
         if getattr(self, "progress", None) is not None:
             self.progress(self.k, float(d["f"]), self.f)
         return [0]
@@ -476,7 +478,8 @@ def tune(cfg, controller: str, scenario: str = "both", robust: int = 0, seed: in
                       "acceptable_obj_change_tol": ACCEPTABLE_OBJ_CHANGE,
                       "print_level": 5 if verbose else 0, "sb": "yes"},
             "print_time": verbose, "show_eval_warnings": False}
-    best = _BestIterate(ny, len(g_names), np.array(g_hi), y0, c0)
+    g_hi_v = np.array(g_hi)
+    best = BestIterate(ny, len(g_names), lambda g: bool(np.all(g <= g_hi_v)), y0, c0)
     best.progress = progress  # progress(k, cost, best_cost) after every IPOPT iteration
     opts["iteration_callback"] = best
     objective = _GuardedObjective(ca.Function("tune_cost", [y], [cost, rho_y]),
