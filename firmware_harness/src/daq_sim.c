@@ -152,7 +152,7 @@ static long advance(daq_handle *h)
     return k;
 }
 
-/* The generated encoder (lfjc_encoder_counts, from lfjc/model/sensor.py), then the count's
+/* The generated encoder (lfjc_encoder_counts, from model/sensor.py), then the count's
  * integer type: clamped to int32 (a position that far out is past every limit anyway). */
 static void to_counts(const lfjc_real x[2], int32_t counts[2])
 {
@@ -246,7 +246,7 @@ static int sim_write_volts(daq_handle *h, double volts)
         return SIM_ERR_WRITE;
     if (!isfinite(volts))
         return SIM_ERR_WRITE;
-    /* The generated DAC (lfjc_dac_output, from lfjc/model/sensor.py). Ideal sensing:
+    /* The generated DAC (lfjc_dac_output, from model/sensor.py). Ideal sensing:
      * saturation only (a no-op for clamped commands), so the plant sees exactly what the
      * controller returned. */
     {
