@@ -181,13 +181,18 @@ class ClosedLoop:
 
     def run(self, reference: str, duration: float | None = None, frequency=None, amplitude=None,
             p=None, theta=None) -> SimResult:
-        rc = self.cfg.reference
-        duration = rc.duration if duration is None else duration
-        n = int(round(duration / self.T_s))
-        t = np.arange(n) * self.T_s
-        refs = reference_samples(reference, t, rc.frequency if frequency is None else frequency,
-                                 rc.amplitude if amplitude is None else amplitude, rc.offset)
-        return self.run_refs(refs, p=p, theta=theta)
+        return self.run_refs(run_references(self.cfg, reference, duration, frequency, amplitude), p=p, theta=theta)
+
+
+def run_references(cfg, reference: str, duration: float | None = None, frequency=None, amplitude=None) -> np.ndarray:
+    """The reference samples of a run of ``duration`` (default: the config's) at the config's
+    T_s, frequency, amplitude and offset unless given: what every simulator's ``run`` feeds
+    its loop."""
+    rc = cfg.reference
+    duration = rc.duration if duration is None else duration
+    t = np.arange(int(round(duration / cfg.sampling.T_s))) * cfg.sampling.T_s
+    return reference_samples(reference, t, rc.frequency if frequency is None else frequency,
+                             rc.amplitude if amplitude is None else amplitude, rc.offset)
 
 
 def write_csv(result: SimResult, path, sidecar: dict | None = None, precision: str = "schema") -> None:

@@ -35,10 +35,9 @@ from lfjc.sim.loop import N_THETA, TWIN_PARAM_NAMES, ContinuousPlant, _Params, f
 from lfjc.sim.loop import loop_sample, options_for, plant_parameters
 from lfjc.model import PARAM_NAMES, plant_rhs, plant_step_affine, rk4, smooth_sign
 from lfjc.model.sensor import vfilter_functions
-from lfjc.signals.reference import reference_samples
 from lfjc.sim.scenario import Scenario
 from lfjc.core.native import NativeFunction
-from lfjc.sim.simulate import CHUNK, SimResult, native
+from lfjc.sim.simulate import CHUNK, SimResult, native, run_references
 
 # The weakly sourced parameters, and the stated uncertainty on them (half-width of a uniform
 # box, fraction of nominal) used by the Monte Carlo study and robust tuning alike.
@@ -268,13 +267,7 @@ class TwinLoop:
 
     def run(self, reference: str, duration: float | None = None, theta=None, p=None, frequency=None,
             amplitude=None) -> SimResult:
-        rc = self.cfg.reference
-        duration = rc.duration if duration is None else duration
-        n = int(round(duration / self.T_s))
-        t = np.arange(n) * self.T_s
-        refs = reference_samples(reference, t, rc.frequency if frequency is None else frequency,
-                                 rc.amplitude if amplitude is None else amplitude, rc.offset)
-        return self.run_refs(refs, theta=theta, p=p)
+        return self.run_refs(run_references(self.cfg, reference, duration, frequency, amplitude), theta=theta, p=p)
 
 
 def default_twin_overlay():
