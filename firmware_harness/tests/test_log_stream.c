@@ -62,14 +62,35 @@ static long peak_rss_kb(pid_t pid)
     return kb;
 }
 
-/* Every line ends in '\n' and has the header's number of fields; t rises by one step
- * per row. Returns the data rows, or -1. */
-static long strict_csv_rows(const char *path)
+/* The 0-based field of `name` in a CSV header line (up to its '\n'), or -1. */
+static int header_field(const char *line, const char *nl, const char *name)
+{
+    size_t n = strlen(name);
+    const char *q = line;
+    int f = 0;
+    while (q < nl) {
+        const char *e = memchr(q, ',', (size_t)(nl - q));
+        if (e == NULL)
+            e = nl;
+        if ((size_t)(e - q) == n && strncmp(q, name, n) == 0)
+            return f;
+        q = e + 1;
+        f++;
+    }
+    return -1;
+}
+
+/* Every line ends in '\n' and has the header's number of fields; t rises by one step per
+ * row, or by 1 + late steps after periods the overrun policy skipped (the row's `late`
+ * column, firmware_harness/README.md). Returns the data rows, or -1; *late_rows counts the
+ * rows after skipped periods. */
+static long strict_csv_rows(const char *path, long *late_rows)
 {
     char *text = tu_read_file(path), *line, *nl, *q;
     long rows = -1; /* the header is line -1 */
-    int cols = -1, c;
-    double t, t_prev = 0.0, dt = 0.0;
+    int cols = -1, c, late_col = -1;
+    double t, t_prev = 0.0, dt = 0.0, late, step;
+    *late_rows = 0;
     if (text == NULL || text[0] == '\0' || text[strlen(text) - 1] != '\n') {
         free(text);
         return -1;
@@ -80,17 +101,31 @@ static long strict_csv_rows(const char *path)
             c += *q == ',';
         if (cols < 0) {
             cols = c;
+            late_col = header_field(line, nl, "late");
             continue;
         }
         t = strtod(line, &q);
-        if (c != cols || q == line || *q != ',' ||
-            (rows == 1 && !(t - t_prev > 0.0)) ||
-            (rows > 1 && (t - t_prev < 0.5 * dt || t - t_prev > 1.5 * dt))) {
+        late = 0.0;
+        if (late_col > 0) {
+            const char *f = line;
+            int k;
+            for (k = 0; k < late_col && f != NULL && f < nl; k++) {
+                f = memchr(f, ',', (size_t)(nl - f));
+                if (f != NULL)
+                    f++;
+            }
+            late = f != NULL && f < nl ? strtod(f, NULL) : -1.0;
+        }
+        step = (t - t_prev) / (1.0 + late);
+        if (c != cols || q == line || *q != ',' || late < 0.0 ||
+            (rows == 1 && !(step > 0.0)) ||
+            (rows > 1 && (step < 0.5 * dt || step > 1.5 * dt))) {
             free(text);
             return -1;
         }
         if (rows == 1)
-            dt = t - t_prev;
+            dt = step;
+        *late_rows += late > 0.0;
         t_prev = t;
     }
     free(text);
@@ -109,12 +144,12 @@ static int no_temporaries(const char *log_path, pid_t pid)
  * peak memory, sends the signals and checks the end. */
 static int interrupted_run(const char *fw, const char *tmp, const char *name, const char *duration,
                            int fast, long min_bytes, const int *sigs, int nsig, const char *reason,
-                           int code, long *peak_kb)
+                           int code, long *peak_kb, const char *const *extra)
 {
     char log_path[2048], err_path[2100], json_path[2100], tmp_log[2200], s[64], *json;
-    char *a[16];
+    char *a[24];
     double steps = -1, v = -1;
-    long rows;
+    long rows, late_rows = 0;
     int n, rc, i, good = 1;
     pid_t pid;
     tu_path(log_path, sizeof log_path, tmp, name);
@@ -124,6 +159,8 @@ static int interrupted_run(const char *fw, const char *tmp, const char *name, co
     n = tu_fw_argv(a, fw, "sim", "agdi", "square", duration, log_path);
     if (fast)
         a[n++] = "--fast";
+    for (i = 0; extra != NULL && extra[i] != NULL && n < 23; i++)
+        a[n++] = (char *)extra[i];
     a[n] = NULL;
     pid = tu_spawn(a, NULL, err_path);
     if (pid < 0) {
@@ -142,7 +179,7 @@ static int interrupted_run(const char *fw, const char *tmp, const char *name, co
         kill(pid, sigs[i]);
     rc = tu_wait(pid);
     json = tu_read_file(json_path);
-    rows = strict_csv_rows(log_path);
+    rows = strict_csv_rows(log_path, &late_rows);
     if (rc != code) {
         tu_fail(__FILE__, __LINE__, "%s: exit %d, expected %d", name, rc, code);
         good = 0;
@@ -159,11 +196,15 @@ static int interrupted_run(const char *fw, const char *tmp, const char *name, co
         tu_fail(__FILE__, __LINE__, "%s: log has %ld complete rows, summary %g steps", name, rows, steps);
         good = 0;
     }
+    if (extra != NULL && late_rows < 1) {
+        tu_fail(__FILE__, __LINE__, "%s: no row after skipped periods (late > 0) in the log", name);
+        good = 0;
+    }
     if (!no_temporaries(log_path, pid)) {
         tu_fail(__FILE__, __LINE__, "%s: a temporary file was left behind", name);
         good = 0;
     }
-    printf("%s: %ld rows kept after %s\n", name, rows, reason);
+    printf("%s: %ld rows kept after %s (%ld after skipped periods)\n", name, rows, reason, late_rows);
     free(json);
     if (good) {
         tu_remove_run(log_path);
@@ -175,6 +216,8 @@ static int interrupted_run(const char *fw, const char *tmp, const char *name, co
 int main(int argc, char **argv)
 {
     const int term[] = {SIGTERM}, intr[] = {SIGINT}, two[] = {SIGINT, SIGTERM}, hup[] = {SIGHUP, SIGINT};
+    const char *const late[] = {"--fault", "latency@20:2500:30", "--max-consecutive-overruns", "0",
+                                "--max-overruns", "0", NULL};
     long peak = -1;
     int ok = 0;
     if (argc != 3)
@@ -182,17 +225,21 @@ int main(int argc, char **argv)
     /* 8 MB on disk is ~14,000 rows of agdi: more than the ring holds, so the ring has
      * wrapped at least once before the signal. */
     ok += interrupted_run(argv[1], argv[2], "stream_fast.csv", "100000", 1, 8L << 20, term, 1,
-                          "sigterm", 143, &peak);
+                          "sigterm", 143, &peak, NULL);
     CHECK(peak > 0 && peak < MAX_PEAK_KB, "peak resident memory of a 1e8-sample run: %ld kB "
           "(limit %ld)", peak, MAX_PEAK_KB);
     ok += peak > 0 && peak < MAX_PEAK_KB;
     printf("peak resident memory during a 1e8-sample run: %ld kB\n", peak);
     /* Paced: ~100 rows (0.1 s) on disk while the run goes on, then SIGINT. */
     ok += interrupted_run(argv[1], argv[2], "stream_paced.csv", "600", 0, 100L * 400L, intr, 1,
-                          "sigint", 130, NULL);
+                          "sigint", 130, NULL, NULL);
+    /* Paced with every 30th sample 2.5 ms late from step 20: the overrun policy (off here)
+     * skips periods, the log's t jumps by 1 + late steps and stays strict. */
+    ok += interrupted_run(argv[1], argv[2], "stream_late.csv", "600", 0, 300L * 400L, intr, 1,
+                          "sigint", 130, NULL, late);
     ok += interrupted_run(argv[1], argv[2], "stream_two.csv", "600", 1, 1L << 20, two, 2, "sigint",
-                          130, NULL);
+                          130, NULL, NULL);
     ok += interrupted_run(argv[1], argv[2], "stream_hup.csv", "600", 1, 1L << 20, hup, 2, "sighup",
-                          129, NULL);
+                          129, NULL, NULL);
     return tu_finish("test_log_stream", ok);
 }
