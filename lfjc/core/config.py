@@ -593,7 +593,7 @@ class Config:
         lines = []
         for name, sec in self.sections.items():
             lines.append(f"[{name}]")
-            derived = _derived_keys(type(sec), getattr(sec, getattr(sec, "DERIVED_BY", ""), None))
+            derived = derived_keys(sec)
             for f in dataclasses.fields(sec):
                 if f.name not in derived:
                     lines.append(f"{f.name} = {_toml_value(getattr(sec, f.name))}")
@@ -605,6 +605,13 @@ def _derived_keys(cls, mode) -> dict:
     """``{key: (source key, rule)}`` of the keys of section ``cls`` computed under the choice
     ``mode`` of its ``DERIVED_BY`` field (empty for a section without derived keys)."""
     return getattr(cls, "DERIVED", {}).get(mode, {})
+
+
+def derived_keys(sec) -> dict:
+    """:func:`_derived_keys` of a section as it is set (``[two_loop]`` with ``damping =
+    "critical"``: c2 from c1, c4 from c3)."""
+    by = getattr(sec, "DERIVED_BY", None)
+    return _derived_keys(type(sec), getattr(sec, by)) if by is not None else {}
 
 
 # a derived key given to Config.replace that agrees with its rule to this relative tolerance
@@ -624,9 +631,10 @@ def _derive_replaced(where: str, old, values: dict) -> dict:
     mode = values.get(by, getattr(old, by))
     rules = _derived_keys(type(old), mode)
     computed = {key: rule(values.get(src, getattr(old, src))) for key, (src, rule) in rules.items()}
-    if any(key in values and not math.isclose(values[key], v, rel_tol=DERIVED_RTOL) for key, v in computed.items()):
+    off = [k for k, v in computed.items() if k in values and not math.isclose(values[k], v, rel_tol=DERIVED_RTOL)]
+    if off:
         if by in values:
-            key = next(k for k, v in computed.items() if k in values and not math.isclose(values[k], v, rel_tol=DERIVED_RTOL))
+            key = off[0]
             raise ConfigError(f"{where}.{key}: computed from {rules[key][0]} ({by} = \"{mode}\"): "
                               f"{values[key]!r} differs from {computed[key]!r}")
         free = next(m for m, r in type(old).DERIVED.items() if not r)
@@ -697,13 +705,10 @@ def plant_modes(plant, K_s_factor=1.0, m_jc_factor=1.0, B_eq_extra=0.0, B_eqjc_e
     are :func:`state_derivative` of the unit states at 0 V (the equations are linear and
     vanish at rest). The factors and extra damping describe the twin's mismatch and its
     linearized Coulomb friction."""
-    import types
-
     import numpy as np
 
-    p = types.SimpleNamespace(**{f.name: getattr(plant, f.name) for f in dataclasses.fields(plant)})
-    p.K_s, p.m_jc = plant.K_s * K_s_factor, plant.m_jc * m_jc_factor
-    p.B_eq, p.B_eqjc = plant.B_eq + B_eq_extra, plant.B_eqjc + B_eqjc_extra
+    p = dataclasses.replace(plant, K_s=plant.K_s * K_s_factor, m_jc=plant.m_jc * m_jc_factor,
+                            B_eq=plant.B_eq + B_eq_extra, B_eqjc=plant.B_eqjc + B_eqjc_extra)
     A = np.array([state_derivative(*np.eye(4)[i], 0.0, p) for i in range(4)], dtype=float).T
     return np.linalg.eigvals(A)
 

@@ -54,6 +54,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from lfjc.core.config import derived_keys
 from lfjc.derive import LABELS, ControllerLaw, build_controller
 from lfjc.sim.diffsim import PATHS, DiffSim, spectral_radius
 from lfjc.model import PARAM_NAMES, linearize, param_vector
@@ -136,7 +137,7 @@ def _derived_gains(cfg, names, keys_all, explicit) -> dict:
     out = {}
     for j, (sec, key) in enumerate(keys_all):
         section = getattr(cfg, sec)
-        rules = getattr(section, "DERIVED", {}).get(getattr(section, getattr(section, "DERIVED_BY", ""), None), {})
+        rules = derived_keys(section)
         if key in rules:
             src, rule = rules[key]
             if key in explicit:
