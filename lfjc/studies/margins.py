@@ -247,22 +247,28 @@ class LoopModel:
     def response(self, w: np.ndarray) -> np.ndarray:
         """``L(exp(j w T_s))`` for angular frequencies ``w`` (rad/s)."""
         A, B, C, D = (np.asarray(M, float) for M in (self.L.A, self.L.B, self.L.C, self.L.D))
-        z = np.exp(1j * np.asarray(w, float) * self.T_s)
-        n = A.shape[0]
-        if n == 0:
-            return np.full(z.shape, D[0, 0], complex)
-        M = z[:, None, None] * np.eye(n)[None] - A[None]
-        X = np.linalg.solve(M, np.broadcast_to(B, (z.size, n, 1)).astype(complex))
-        return (C @ X)[:, 0, 0] + D[0, 0]
+        if A.shape[0] == 0:
+            return np.full(np.shape(w), D[0, 0], complex)
+        return frequency_response(A, B, C, w, self.T_s)[:, 0, 0] + D[0, 0]
 
 
-def _series(plant, sens, cm: ControllerModel, gain: float = 1.0):
-    """``(A, B, C)`` of ``v -> plant(+delay) -> sensor -> controller -> -gain u`` (no feedthrough:
-    the sampled plant is strictly proper)."""
+def frequency_response(A, B, C, w, T_s: float) -> np.ndarray:
+    """``C (zI - A)^-1 B`` at ``z = exp(j w T_s)`` for angular frequencies ``w`` (rad/s):
+    ``len(w) x ny x nu``, complex."""
+    z = np.exp(1j * np.asarray(w, float) * T_s)
+    n = A.shape[0]
+    M = z[:, None, None] * np.eye(n)[None] - A[None]
+    X = np.linalg.solve(M, np.broadcast_to(B, (z.size,) + B.shape).astype(complex))
+    return C @ X
+
+
+def plant_sensor_series(plant, sens, extra: int = 0):
+    """``(A, B, Cy)`` of ``v -> plant(+delay) -> sensor -> y`` (y the controller's 4 inputs),
+    with ``extra`` more states (zero rows and columns) after the plant's and the sensor's."""
     Ap, Bp, Cp = plant[:3]
     As, Bs, Cs, Ds = sens[:4]
-    npl, nse, nco = Ap.shape[0], As.shape[0], cm.A.shape[0]
-    N = npl + nse + nco
+    npl, nse = Ap.shape[0], As.shape[0]
+    N = npl + nse + extra
     A = np.zeros((N, N))
     B = np.zeros((N, 1))
     A[:npl, :npl] = Ap
@@ -273,6 +279,14 @@ def _series(plant, sens, cm: ControllerModel, gain: float = 1.0):
     Cy = np.zeros((4, N))         # y = Cs xs + Ds Cp xp
     Cy[:, i1:i2] = Cs
     Cy[:, :npl] = Ds @ Cp
+    return A, B, Cy
+
+
+def _series(plant, sens, cm: ControllerModel, gain: float = 1.0):
+    """``(A, B, C)`` of ``v -> plant(+delay) -> sensor -> controller -> -gain u`` (no feedthrough:
+    the sampled plant is strictly proper)."""
+    A, B, Cy = plant_sensor_series(plant, sens, cm.A.shape[0])
+    i2 = plant[0].shape[0] + sens[0].shape[0]
     A[i2:, i2:] += cm.A
     A[i2:] += cm.B @ Cy
     Cu = cm.D @ Cy

@@ -65,7 +65,7 @@ import numpy as np
 from lfjc.derive import build_controller
 from lfjc.sim.diffsim import DiffSim
 from lfjc.studies.margins import (TARGET_MODULUS_MARGIN, ControllerModel, _series, controller_linearization,
-                          delayed_plant_matrices, sensor_matrices)
+                                  delayed_plant_matrices, frequency_response, plant_sensor_series, sensor_matrices)
 from lfjc.model import PARAM_NAMES, param_vector
 from lfjc.studies.tune import (ACCEPTABLE_OBJ_CHANGE, ACCEPTABLE_TOL, BestIterate, TuneError, _GuardedObjective,
                                _mix, lqr_gain_expr, sample_plants, worst_margins)
@@ -155,28 +155,12 @@ def controller_functions(law, p_ref=None):
 def plant_sensor_matrices(cfg_plant, cfg_ctrl, sensor: str = MARGIN_SENSOR, delay: float = MARGIN_DELAY):
     """``(A, B, Cy)`` of ``v -> delay -> plant (ZOH) -> sensor -> y`` for the plant of
     ``cfg_plant`` and the sensor path of ``cfg_ctrl`` (as :func:`lfjc.studies.margins.build_loop`)."""
-    Ap, Bp, Cp = delayed_plant_matrices(cfg_plant, delay)[:3]
-    As, Bs, Cs, Ds = sensor_matrices(cfg_ctrl, sensor)[:4]
-    npl, nse = Ap.shape[0], As.shape[0]
-    A = np.zeros((npl + nse, npl + nse))
-    A[:npl, :npl] = Ap
-    A[npl:, npl:] = As
-    A[npl:, :npl] = Bs @ Cp
-    B = np.zeros((npl + nse, 1))
-    B[:npl] = Bp
-    Cy = np.zeros((4, npl + nse))
-    Cy[:, :npl] = Ds @ Cp
-    Cy[:, npl:] = Cs
-    return A, B, Cy
+    return plant_sensor_series(delayed_plant_matrices(cfg_plant, delay), sensor_matrices(cfg_ctrl, sensor))
 
 
 def plant_response(A, B, Cy, w, T_s) -> np.ndarray:
     """``P(e^{j w T_s})`` (len(w) x 4), complex."""
-    z = np.exp(1j * np.asarray(w) * T_s)
-    n = A.shape[0]
-    M = z[:, None, None] * np.eye(n)[None] - A[None]
-    X = np.linalg.solve(M, np.broadcast_to(B, (z.size, n, 1)).astype(complex))
-    return (Cy @ X)[:, :, 0]
+    return frequency_response(A, B, Cy, w, T_s)[:, :, 0]
 
 
 def loop_response_expr(ctrl_lin, p, P: np.ndarray, w, T_s):
@@ -244,17 +228,13 @@ def samples(cfg, n: int, seed: int = 0, scenarios=()):
     the +-20 % box; sample ``i`` takes scenario ``i mod len(scenarios)``, whose mismatch
     factors multiply the plant."""
     th = np.column_stack([param_vector(cfg), sample_plants(cfg, n, seed)]) if n else param_vector(cfg)[:, None]
+    def with_plant(theta):
+        return cfg.replace("plant", **{name: float(theta[j]) for j, name in enumerate(PARAM_NAMES)})
     out = []
     for i in range(th.shape[1]):
         sc = scenarios[i % len(scenarios)] if scenarios else None
-        theta = th[:, i].copy()
-        if sc is not None:
-            for j, name in enumerate(PARAM_NAMES):
-                theta[j] *= sc.factor(name)
-            theta[PARAM_NAMES.index("B_eq")] += sc.viscous_c
-            theta[PARAM_NAMES.index("B_eqjc")] += sc.viscous_jc
-        pc = cfg.replace("plant", **{name: float(theta[j]) for j, name in enumerate(PARAM_NAMES)})
-        out.append((pc, theta, sc))
+        theta = th[:, i].copy() if sc is None else sc.plant_theta(with_plant(th[:, i]))[:len(PARAM_NAMES)]
+        out.append((with_plant(theta), theta, sc))
     return out
 
 
@@ -370,8 +350,7 @@ def robust_tune(cfg, controller: str, n: int = 8, seed: int = 0, scenarios=(), r
     objective = Objective(ca.Function("robust_cost", [y], [cost, ca.mmax(rho_sim)]),
                           ca.Function("robust_grad", [y], [ca.gradient(cost, y)]), ny, rho_max)
     y0 = np.zeros(ny)
-    c0 = float(objective.cost_rho(y0)[0])
-    r_sim0 = float(objective.cost_rho(y0)[1])
+    c0, r_sim0 = (float(v) for v in objective.cost_rho(y0))
     p0 = np.array(p_fun(y0)).ravel()
     r_rig0 = stab.radii(p0)
     if not (r_sim0 <= rho_max and np.all(r_rig0 < 1.0)):
