@@ -246,6 +246,7 @@ def matched(sc: Scenario) -> bool:
 
 
 def _worst_matched_ratio(rows_by_sc, nominal):
+    """Worst matched-disturbance ITAE ratio (both carts) to the disturbance-free ITAE."""
     worst = 0.0
     for m in rows_by_sc:
         worst = max(worst, m["itae_xc"] / nominal["itae_xc"], m["itae_xjc"] / nominal["itae_xjc"])
@@ -437,11 +438,15 @@ def variant_margins(variants) -> dict:
             continue
         out[v.key] = {}
         for sensor in ("ideal", "rig"):
-            m = analyze(v.cfg, "agdi", sensor, 0.0)
-            out[v.key][sensor] = {"stable": bool(m["stable"]), "delay_margin_samples": m["delay_margin_samples"],
-                                  "gain_margin_up_db": m["gain_margin_up_db"], "modulus_margin": m["modulus_margin"],
-                                  "targets_met": bool(all(m["targets"].values()))}
+            out[v.key][sensor] = _margin_summary(analyze(v.cfg, "agdi", sensor, 0.0))
     return out
+
+
+def _margin_summary(m: dict) -> dict:
+    """What the report keeps of :func:`lfjc.studies.margins.analyze`."""
+    return {"stable": bool(m["stable"]), "delay_margin_samples": m["delay_margin_samples"],
+            "gain_margin_up_db": m["gain_margin_up_db"], "gain_margin_down_db": m["gain_margin_down_db"],
+            "modulus_margin": m["modulus_margin"], "targets_met": bool(all(m["targets"].values()))}
 
 
 def targets(res: dict) -> dict:
@@ -742,13 +747,6 @@ def search_gains(law: str, u: dict) -> dict:
     return g
 
 
-def _score(quick: dict) -> float:
-    """Worst matched-disturbance ITAE ratio (both carts) to the candidate's own nominal ITAE."""
-    nom = quick["nominal"]
-    return max(max(m["itae_xc"] / nom["itae_xc"], m["itae_xjc"] / nom["itae_xjc"])
-               for n, m in quick.items() if n != "nominal")
-
-
 def risen_margins(cfg, law: str, gains: dict, alive: dict, sensor: str = "rig", delay: float = 1.0) -> dict:
     """Margins of the loop with the adaptive gains at rest and at their risen value. The
     linearization at rest sees the robust term's linear gain C / epsilon with C at rest (paper
@@ -758,10 +756,7 @@ def risen_margins(cfg, law: str, gains: dict, alive: dict, sensor: str = "rig", 
     from lfjc.studies.margins import analyze
 
     def one(c):
-        m = analyze(c, "agdi", sensor, delay, exact_delay=False)
-        return {"stable": bool(m["stable"]), "delay_margin_samples": m["delay_margin_samples"],
-                "gain_margin_up_db": m["gain_margin_up_db"], "gain_margin_down_db": m["gain_margin_down_db"],
-                "modulus_margin": m["modulus_margin"], "targets_met": bool(all(m["targets"].values()))}
+        return _margin_summary(analyze(c, "agdi", sensor, delay, exact_delay=False))
     rest = cfg.replace("agdi", adaptation=law, **gains)
     key = "eta" if law == "paper" else "plestan_floor"
     up = {}
@@ -779,7 +774,7 @@ def _quick_point(runner, v, scen, g) -> dict:
         quick[n] = run_metrics(r, lw, v.cfg.replace("agdi", **g))
     a = alive_test(runner, v, v.cfg, g)
     a.pop("trace")
-    return {"gains": g, "worst_ratio": _score(quick), "alive": a,
+    return {"gains": g, "worst_ratio": _worst_matched_ratio([m for n, m in quick.items() if n != "nominal"], quick["nominal"]), "alive": a,
             "completed": all(m["exit_reason"] == "completed" for m in quick.values()),
             "nominal": {k: quick["nominal"][k] for k in ("itae_xc", "itae_xjc")},
             "matched": {n: {k: quick[n][k] for k in ("itae_xc", "itae_xjc")} for n in SEARCH_QUICK[1:]}}
