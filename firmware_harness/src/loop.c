@@ -59,6 +59,13 @@ static fw_cause signal_cause(int sig)
     return sig == SIGINT ? FW_SIGINT : sig == SIGHUP ? FW_SIGHUP : FW_SIGTERM;
 }
 
+/* The overrun policy's stop: N overruns in a row or M in all (0: no limit). */
+static int overrun_limit_reached(const loop_config *c, const rt_period *per)
+{
+    return (c->max_consecutive_overruns > 0 && per->consecutive >= c->max_consecutive_overruns) ||
+           (c->max_overruns > 0 && per->overruns >= c->max_overruns);
+}
+
 void loop_run(const loop_config *c, loop_result *res)
 {
     const daq_ops *ops = c->ops;
@@ -149,24 +156,17 @@ void loop_run(const loop_config *c, loop_result *res)
              * the same overrun policy as host pacing, with the skip known at the read. */
             const long missed = k > 0 ? ops->missed_samples(c->daq) : 0;
             t_io = rt_now_ns();
-            late = 0;
-            if (missed <= 0) {
-                per.consecutive = 0;
-            } else if (missed > c->n_steps - 1 - k) {
+            if (missed > c->n_steps - 1 - k)
                 break; /* the sample read is past the run's end: the run is complete */
-            } else {
-                per.overruns++;
-                per.consecutive++;
-                per.skipped += missed;
-                if ((c->max_consecutive_overruns > 0 && per.consecutive >= c->max_consecutive_overruns) ||
-                    (c->max_overruns > 0 && per.overruns >= c->max_overruns)) {
+            late = rt_count_missed(&per, missed);
+            if (late > 0) {
+                if (overrun_limit_reached(c, &per)) {
                     cause = FW_OVERRUN;
                     res->stop_step = k;
                     break;
                 }
-                sup_note_skipped(&sup, missed);
-                late = missed;
-                k += missed;
+                sup_note_skipped(&sup, late);
+                k += late;
                 t = (double)k * c->T_s;
             }
         }
@@ -250,8 +250,7 @@ void loop_run(const loop_config *c, loop_result *res)
             late = c->n_steps - 1 - k;
         }
         if (late > 0) {
-            if ((c->max_consecutive_overruns > 0 && per.consecutive >= c->max_consecutive_overruns) ||
-                (c->max_overruns > 0 && per.overruns >= c->max_overruns)) {
+            if (overrun_limit_reached(c, &per)) {
                 cause = FW_OVERRUN;
                 res->stop_step = k;
                 break;

@@ -132,6 +132,18 @@ int rt_wait(rt_period *p)
     return rt_stop_signal();
 }
 
+long rt_count_missed(rt_period *p, long missed)
+{
+    if (missed <= 0) {
+        p->consecutive = 0;
+        return 0;
+    }
+    p->overruns++;
+    p->consecutive++;
+    p->skipped += missed;
+    return missed;
+}
+
 long rt_end_cycle(rt_period *p)
 {
     struct timespec now;
@@ -142,17 +154,12 @@ long rt_end_cycle(rt_period *p)
         return 0;
     clock_gettime(CLOCK_MONOTONIC, &now);
     behind = ts_ns(&now) - ts_ns(&p->next);
-    if (behind <= 0) {
-        p->consecutive = 0;
-        return 0;
-    }
+    if (behind <= 0)
+        return rt_count_missed(p, 0);
     /* The boundaries next, next + period, ... up to now are gone: skip them. */
     missed = (long)(behind / p->period_ns) + 1;
     ts_add_ns(&p->next, (long long)missed * p->period_ns);
-    p->overruns++;
-    p->consecutive++;
-    p->skipped += missed;
-    return missed;
+    return rt_count_missed(p, missed);
 }
 
 const char *rt_enter_realtime(int priority)

@@ -25,6 +25,10 @@ int rt_wait(rt_period *p);
  * to the first period boundary still in the future. Returns the number of periods skipped
  * (0: on time). The schedule stays absolute: boundaries are t0 + j period. */
 long rt_end_cycle(rt_period *p);
+/* Counts one cycle that missed `missed` periods (0 or less: on time) into the overrun
+ * statistics, as rt_end_cycle does for the host's clock; a device that paces the loop
+ * reports its lost samples through it. Returns the periods skipped (0: on time). */
+long rt_count_missed(rt_period *p, long missed);
 
 /* SIGINT/SIGTERM/SIGHUP set a flag (the first one received is kept); the loop's sleep
  * returns early on it. A signal inherited as ignored (nohup) stays ignored. */
