@@ -44,7 +44,7 @@ lqi_twin = _lqi_runs()
 def log(ctrl, ref):
     if ctrl == "lqi":
         res = lqi_twin[ref]
-        return {"t": res.t, "r": res.ref[:, 0], "u": np.asarray(res.u).reshape(len(res.t), -1)[:, 0]}
+        return {"t": res.t, "r": res.ref[:, 0], "u": res.u}
     with open(out / f"twin_{ctrl}_{ref}.csv") as f:
         rows = list(csv.DictReader(f))
     return {k: np.array([float(r[k]) for r in rows]) for k in ("t", "r", "u")}
