@@ -94,6 +94,27 @@ def test_square_reference_and_sine_derivatives():
         reference_samples("triangle", t, 1, 1)
 
 
+@pytest.mark.parametrize("kind", ["square", "sine"])
+def test_reference_samples_equal_the_casadi_function(kind):
+    """The vectorised evaluation against the Function on CasADi's virtual machine, sample by
+    sample (mapped over a row of times). Square: comparisons and floor are exact, so equal.
+    Sine: numpy's sin/cos may differ from the C library's by a few units in the last place;
+    each column k is a w^k-scaled product of one of them, so the bound is 16 eps a w^k."""
+    from lfjc.signals.reference import NREF, reference_function
+    rng = np.random.default_rng(7)
+    fn = reference_function(kind)
+    for t, f, a, off in ((np.arange(10000) * 1e-3, 0.5, 0.01, 0.0),
+                         (np.sort(rng.uniform(0, 500, 4000)), 1.7, 0.3, -0.02),
+                         (np.linspace(0, 3, 301), 9.5, 0.002, 0.01)):
+        fast = reference_samples(kind, t, f, a, off)
+        vm = np.asarray(fn(t.reshape(1, -1), f, a, off)).reshape(NREF, -1).T
+        w = 2 * np.pi * f
+        tol = 16 * np.finfo(float).eps * (a * w ** np.arange(NREF) + np.r_[abs(off), np.zeros(NREF - 1)])
+        assert np.all(np.abs(fast - vm) <= tol), kind
+        if kind == "square":
+            assert np.all(fast[:, 0] == vm[:, 0])
+
+
 def test_itae_matches_closed_form():
     T = 10.0
     t = np.linspace(0, T, 100001)
