@@ -107,8 +107,39 @@ def _keep_mtimes(new_root: Path, old_root: Path) -> None:
             os.utime(path, ns=(st.st_atime_ns, st.st_mtime_ns))
 
 
-def write_tree(files: dict[str, bytes], target, write=write_files) -> None:
-    """Replace directory ``target`` by exactly ``files`` (atomic rename swap).
+def foreign_entries(target, owned) -> list[str]:
+    """Relative posix paths under directory ``target`` that are not in ``owned`` (files,
+    symbolic links and empty directories: what a user put there), sorted."""
+    root = Path(target)
+    if not root.is_dir():
+        return []
+    out = []
+    for p in sorted(root.rglob("*")):
+        rel = p.relative_to(root).as_posix()
+        if rel in owned:
+            continue
+        if p.is_symlink() or p.is_file() or (p.is_dir() and not any(p.iterdir())):
+            out.append(rel)
+    return out
+
+
+def _carry(keep, old_root: Path, new_root: Path) -> None:
+    """Copy the entries ``keep`` (relative paths) of the old tree into the new one as they are
+    (a symbolic link stays a link, an empty directory a directory)."""
+    for rel in keep:
+        src, dst = old_root / rel, new_root / rel
+        dst.parent.mkdir(parents=True, exist_ok=True)
+        if src.is_symlink():
+            os.symlink(os.readlink(src), dst)
+        elif src.is_dir():
+            dst.mkdir(exist_ok=True)
+        else:
+            shutil.copy2(src, dst)
+
+
+def write_tree(files: dict[str, bytes], target, write=write_files, keep=()) -> None:
+    """Replace directory ``target`` by exactly ``files`` (atomic rename swap), carrying over
+    the entries ``keep`` of the old tree (relative paths: files the writer does not own).
 
     ``write(files, tmpdir)`` fills the temporary directory (a parameter so tests can make it
     fail part-way). Unchanged files keep their modification time.
@@ -122,6 +153,7 @@ def write_tree(files: dict[str, bytes], target, write=write_files) -> None:
     tmp.mkdir()
     try:
         write(files, tmp)
+        _carry(keep, target, tmp)
         _keep_mtimes(tmp, target)
         if target.exists() and exchange(tmp, target):
             pass  # tmp now holds the old tree; the finally removes it

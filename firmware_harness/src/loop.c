@@ -56,7 +56,14 @@ static double latency_quantile(long n, double q, double max_us)
 
 static fw_cause signal_cause(int sig)
 {
-    return sig == SIGINT ? FW_SIGINT : sig == SIGHUP ? FW_SIGHUP : FW_SIGTERM;
+    switch (sig) {
+    case SIGINT: return FW_SIGINT;
+    case SIGHUP: return FW_SIGHUP;
+    case SIGQUIT: return FW_SIGQUIT;
+    case SIGUSR2: return FW_SIGUSR2;
+    case SIGPIPE: return FW_SIGPIPE;
+    default: return FW_SIGTERM;
+    }
 }
 
 /* The overrun policy's stop: N overruns in a row or M in all (0: no limit). */

@@ -1,7 +1,7 @@
 /* lfjc_fw: the generated controller in a fixed-rate loop against a DAQ backend.
  * Order: parse -> pick backend and controller -> create the log (and its writer thread)
  * -> real-time set-up -> open DAQ -> loop -> 0 V and close -> finish the log, write the
- * summary. A stop signal (SIGINT, SIGTERM, SIGHUP) ends the loop at the next cycle and
+ * summary. A stop signal (SIGINT, SIGTERM, SIGHUP, SIGQUIT, SIGUSR2, SIGPIPE) ends the loop at the next cycle and
  * takes the same path, so the log and the summary are still written. */
 #define _POSIX_C_SOURCE 200809L
 #include <math.h>
@@ -292,7 +292,7 @@ int main(int argc, char **argv)
                 res.gains_reload_errors, gains_reload.err);
     exit_code = fw_cause_exit_code(res.cause);
     if (res.cause == FW_COMPLETED || res.cause == FW_SIGINT || res.cause == FW_SIGTERM ||
-        res.cause == FW_SIGHUP)
+        res.cause == FW_SIGHUP || res.cause == FW_SIGQUIT || res.cause == FW_SIGUSR2 || res.cause == FW_SIGPIPE)
         fprintf(stderr, "lfjc_fw: %s after %ld steps; overruns %ld, worst latency %lld ns\n",
                 fw_cause_message(res.cause), res.steps, res.overruns, res.worst_latency_ns);
     else if (res.stop_step >= 0 && res.last_voltage == 0.0)

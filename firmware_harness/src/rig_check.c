@@ -15,6 +15,7 @@
 #include "lfjc_api.h"
 #include "lfjc_plant.h"
 #include "rt.h"
+#include "runlog.h"
 #include "supervisor.h"
 
 #define RC_MAX_CHECKS 8
@@ -116,8 +117,8 @@ static int write_report(const char *path, const char *body_tmp_text, char *err, 
 {
     char tmp[4200];
     FILE *f;
-    snprintf(tmp, sizeof tmp, "%s.tmp.%ld", path, (long)getpid());
-    f = fopen(tmp, "w");
+    snprintf(tmp, sizeof tmp, "%s.tmp.%ld.XXXXXX", path, (long)getpid());
+    f = runlog_open_tmp(tmp);
     if (f == NULL) {
         snprintf(err, errlen, "--report: cannot write '%s': %s", path, strerror(errno));
         return -1;

@@ -22,7 +22,10 @@ static void on_stop_signal(int sig)
 
 int rt_install_signal_handlers(void)
 {
-    static const int sigs[3] = {SIGINT, SIGTERM, SIGHUP};
+    /* Every catchable signal whose default action ends the process is a stop: the run
+     * ends at the next cycle with 0 V and a complete log, whichever of them arrives. */
+    static const int sigs[] = {SIGINT, SIGTERM, SIGHUP, SIGQUIT, SIGUSR2, SIGPIPE};
+    const int nsigs = (int)(sizeof sigs / sizeof sigs[0]);
     struct sigaction sa;
     int i;
     memset(&sa, 0, sizeof sa);
@@ -32,11 +35,10 @@ int rt_install_signal_handlers(void)
      * summary, stderr) does not turn a system call into EINTR. clock_nanosleep is never
      * restarted whatever the flag says, so the loop's sleep still ends at once. */
     sigemptyset(&sa.sa_mask);
-    sigaddset(&sa.sa_mask, SIGINT);
-    sigaddset(&sa.sa_mask, SIGTERM);
-    sigaddset(&sa.sa_mask, SIGHUP);
+    for (i = 0; i < nsigs; i++)
+        sigaddset(&sa.sa_mask, sigs[i]);
     sa.sa_flags = SA_RESTART;
-    for (i = 0; i < 3; i++) {
+    for (i = 0; i < nsigs; i++) {
         struct sigaction old;
         /* A signal ignored by whoever started us stays ignored (nohup, a background job
          * of a non-interactive shell): that is what they asked for. */

@@ -2,11 +2,13 @@
 #include "runlog.h"
 
 #include <errno.h>
+#include <fcntl.h>
 #include <math.h>
 #include <sched.h>
 #include <signal.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 #include <time.h>
 #include <unistd.h>
 
@@ -23,9 +25,32 @@ static char *str_join(const char *a, const char *b)
 
 static char *tmp_name(const char *path)
 {
-    char suffix[40];
-    snprintf(suffix, sizeof suffix, ".tmp.%ld", (long)getpid());
+    char suffix[48];
+    snprintf(suffix, sizeof suffix, ".tmp.%ld.XXXXXX", (long)getpid());
     return str_join(path, suffix);
+}
+
+/* Create the temporary file of ``path`` beside it: ``tmp`` (from tmp_name) has its
+ * XXXXXX replaced by mkstemp, which creates the file with O_CREAT|O_EXCL (a name planted
+ * in a shared directory, a symlink included, is never followed or reused) and a random
+ * suffix. The file gets the mode a plain fopen would have given (0666 less the umask). */
+FILE *runlog_open_tmp(char *tmp)
+{
+    mode_t mask = umask(0);
+    int fd;
+    FILE *f;
+    umask(mask);
+    fd = mkstemp(tmp);
+    if (fd < 0)
+        return NULL;
+    if (fchmod(fd, 0666 & ~mask) != 0 || (f = fdopen(fd, "w")) == NULL) {
+        int e = errno;
+        close(fd);
+        unlink(tmp);
+        errno = e;
+        return NULL;
+    }
+    return f;
 }
 
 /* The writer sleeps this long when it has caught up; it flushes stdio first, so the
@@ -181,7 +206,7 @@ int runlog_open_ex(runlog *l, const char *path, long cap, int ndiag, const char 
         runlog_free(l);
         return -1;
     }
-    l->tmp = fopen(l->tmp_path, "w");
+    l->tmp = runlog_open_tmp(l->tmp_path);
     if (l->tmp == NULL) {
         snprintf(err, errlen, "--log: cannot create %s: %s", l->tmp_path, strerror(errno));
         runlog_free(l);
@@ -337,7 +362,7 @@ int runlog_write_summary(const char *csv_path, const run_summary *s, char *err, 
 {
     char *path = str_join(csv_path, ".json");
     char *tmp = path != NULL ? tmp_name(path) : NULL;
-    FILE *f = tmp != NULL ? fopen(tmp, "w") : NULL;
+    FILE *f = tmp != NULL ? runlog_open_tmp(tmp) : NULL;
     int r;
     if (f == NULL) {
         snprintf(err, errlen, "cannot create %s.json: %s", csv_path,

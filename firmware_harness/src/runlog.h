@@ -113,6 +113,10 @@ typedef struct {
 } run_summary;
 
 /* Writes <csv_path>.json. Returns 0, or -1 with err set. */
+/* A temporary file beside a target: ``tmpl`` ends in XXXXXX, replaced in place (mkstemp:
+ * O_EXCL, never follows a planted name); mode 0666 less the umask. NULL and errno on failure. */
+FILE *runlog_open_tmp(char *tmpl);
+
 int runlog_write_summary(const char *csv_path, const run_summary *s, char *err, size_t errlen);
 
 #endif

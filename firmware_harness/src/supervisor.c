@@ -41,6 +41,9 @@ static const struct {
     {23, "voltage_rms", "RMS motor voltage above the motor's rating"},
     {24, "estop", "limit switch / E-stop input tripped"},
     {25, "overrun", "too many overruns"},
+    {131, "sigquit", "quit (SIGQUIT)"},
+    {140, "sigusr2", "stopped by SIGUSR2"},
+    {141, "sigpipe", "broken pipe (SIGPIPE)"},
 };
 
 static sup_extras extras;

@@ -29,6 +29,9 @@ typedef enum {
     FW_VOLTAGE_RMS,        /* running RMS of the motor voltage above the motor's rating */
     FW_ESTOP,              /* limit-switch / E-stop input tripped */
     FW_OVERRUN,            /* too many overruns (loop.c: consecutive or total limit) */
+    FW_SIGQUIT,            /* the other catchable ways a process is told to end: each is a stop */
+    FW_SIGUSR2,
+    FW_SIGPIPE,
     FW_N_CAUSES
 } fw_cause;
 

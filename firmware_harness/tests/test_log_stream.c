@@ -9,6 +9,7 @@
  * 3. Two stop signals in a row (a Ctrl-C the process group got, then a forwarded copy of
  *    another signal): the first is the one reported, and the stop is still clean. */
 #define _POSIX_C_SOURCE 200809L
+#include <glob.h>
 #include <signal.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -35,11 +36,25 @@ static void sleep_ms(long ms)
 }
 
 /* Polls (every 10 ms, up to 20 s) until path holds at least min_bytes. */
-static int wait_for_bytes(const char *path, long min_bytes)
+/* Size of the first file matching the glob pattern ``pat`` (-1: none). */
+static long pattern_size(const char *pat)
+{
+    glob_t g;
+    long n = -1;
+    if (glob(pat, 0, NULL, &g) == 0) {
+        n = file_size(g.gl_pathv[0]);
+        globfree(&g);
+    }
+    return n;
+}
+
+/* Waits until a file matching ``pat`` holds min_bytes (the harness's temporary log,
+ * <log>.tmp.<pid>.XXXXXX: its random part is not known beforehand). */
+static int wait_for_bytes(const char *pat, long min_bytes)
 {
     int i;
     for (i = 0; i < 2000; i++) {
-        if (file_size(path) >= min_bytes)
+        if (pattern_size(pat) >= min_bytes)
             return 0;
         sleep_ms(10);
     }
@@ -135,9 +150,9 @@ static long strict_csv_rows(const char *path, long *late_rows)
 static int no_temporaries(const char *log_path, pid_t pid)
 {
     char a[2200], b[2200];
-    snprintf(a, sizeof a, "%s.tmp.%ld", log_path, (long)pid);
-    snprintf(b, sizeof b, "%s.json.tmp.%ld", log_path, (long)pid);
-    return !tu_exists(a) && !tu_exists(b);
+    snprintf(a, sizeof a, "%s.tmp.%ld*", log_path, (long)pid);
+    snprintf(b, sizeof b, "%s.json.tmp.%ld*", log_path, (long)pid);
+    return pattern_size(a) < 0 && pattern_size(b) < 0;
 }
 
 /* Starts a run, waits until its temporary log holds min_bytes, optionally records its
@@ -167,7 +182,7 @@ static int interrupted_run(const char *fw, const char *tmp, const char *name, co
         tu_fail(__FILE__, __LINE__, "cannot start %s", fw);
         return 0;
     }
-    snprintf(tmp_log, sizeof tmp_log, "%s.tmp.%ld", log_path, (long)pid);
+    snprintf(tmp_log, sizeof tmp_log, "%s.tmp.%ld.*", log_path, (long)pid);
     if (wait_for_bytes(tmp_log, min_bytes) != 0) {
         tu_fail(__FILE__, __LINE__, "%s: %s never reached %ld bytes while running", name, tmp_log,
                 min_bytes);

@@ -4,11 +4,17 @@
  * - paced (no waiting): rows handed out faster than the writer can go fill the ring, the
  *   next row is refused and the log marked failed, and the file keeps every row before
  *   it, without a gap;
- * - a writer that cannot write (the temporary file is /dev/full) marks the log failed,
+ * - a writer that cannot write (the file size limit is hit) marks the log failed,
  *   and finish reports it and leaves no file;
- * - free without finish removes the temporary file. */
+ * - free without finish removes the temporary file;
+ * - a name planted beside the log (a symlink at the temporary name of earlier versions,
+ *   <log>.tmp.<pid>) is neither followed nor removed: the temporary file is created with
+ *   O_EXCL under a random name. */
 #define _POSIX_C_SOURCE 200809L
+#include <glob.h>
+#include <signal.h>
 #include <stdio.h>
+#include <sys/resource.h>
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
@@ -46,11 +52,17 @@ static int file_holds_rows(const char *path, long n)
     return good;
 }
 
+/* A temporary file of this process beside ``path`` (<path>.tmp.<pid>.XXXXXX). */
 static int tmp_exists(const char *path)
 {
-    char t[2200];
-    snprintf(t, sizeof t, "%s.tmp.%ld", path, (long)getpid());
-    return tu_exists(t);
+    char pat[2200];
+    glob_t g;
+    int n;
+    snprintf(pat, sizeof pat, "%s.tmp.%ld.*", path, (long)getpid());
+    n = glob(pat, 0, NULL, &g) == 0 ? (int)g.gl_pathc : 0;
+    if (n > 0)
+        globfree(&g);
+    return n > 0;
 }
 
 int main(int argc, char **argv)
@@ -103,15 +115,17 @@ int main(int argc, char **argv)
     CHECK(!tmp_exists(path), "no temporary file left"); ok++;
     remove(path);
 
-    /* 3. The writer's file cannot be written: its temporary name is a link to /dev/full. */
-    if (tu_exists("/dev/full")) {
-        char t[2200];
+    /* 3. The writer's file cannot be written: the file size limit stops it (EFBIG). */
+    {
         struct timespec ms = {0, 1000000L};
+        struct rlimit old, lim;
+        CHECK(getrlimit(RLIMIT_FSIZE, &old) == 0, "getrlimit");
+        lim = old;
+        lim.rlim_cur = 64 * 1024;
+        signal(SIGXFSZ, SIG_IGN); /* a write past the limit fails with EFBIG instead */
+        CHECK(setrlimit(RLIMIT_FSIZE, &lim) == 0, "setrlimit");
         tu_path(path, sizeof path, argv[1], "runlog_full.csv");
-        snprintf(t, sizeof t, "%s.tmp.%ld", path, (long)getpid());
         remove(path);
-        remove(t);
-        CHECK(symlink("/dev/full", t) == 0, "symlink %s", t);
         n = 4 * RUNLOG_RING_ROWS;
         CHECK(runlog_open(&l, path, n, 2, names, err, sizeof err) == 0, "open: %s", err);
         for (i = 0; i < n && !runlog_failed(&l); i++) {
@@ -122,11 +136,39 @@ int main(int argc, char **argv)
                 nanosleep(&ms, NULL); /* as a paced loop: time for the writer to flush */
         }
         CHECK(runlog_failed(&l), "a failed write marks the log failed"); ok++;
-        CHECK(runlog_finish(&l, err, sizeof err) != 0 && strstr(err, "No space") != NULL,
+        CHECK(runlog_finish(&l, err, sizeof err) != 0 && strstr(err, "too large") != NULL,
               "finish reports the write error (%s)", err); ok++;
         runlog_free(&l);
-        CHECK(!tu_exists(path) && !tu_exists(t), "neither the log nor its temporary name is left"); ok++;
+        CHECK(setrlimit(RLIMIT_FSIZE, &old) == 0, "setrlimit back");
+        signal(SIGXFSZ, SIG_DFL);
+        CHECK(!tu_exists(path) && !tmp_exists(path), "neither the log nor its temporary file is left"); ok++;
+    }
+
+    /* 5. A symlink planted at the old predictable temporary name, pointing at a victim. */
+    {
+        char t[2200], victim[2048];
+        FILE *v;
+        char *text;
+        tu_path(path, sizeof path, argv[1], "runlog_planted.csv");
+        tu_path(victim, sizeof victim, argv[1], "runlog_victim.txt");
+        snprintf(t, sizeof t, "%s.tmp.%ld", path, (long)getpid());
+        remove(path);
         remove(t);
+        v = fopen(victim, "w");
+        CHECK(v != NULL && fputs("keep me\n", v) >= 0 && fclose(v) == 0, "victim %s", victim);
+        CHECK(symlink(victim, t) == 0, "symlink %s", t);
+        CHECK(runlog_open(&l, path, 10, 2, names, err, sizeof err) == 0, "open: %s", err);
+        for (i = 0; i < 10; i++)
+            fill(runlog_next_row(&l), i);
+        CHECK(runlog_finish(&l, err, sizeof err) == 0, "finish: %s", err); ok++;
+        runlog_free(&l);
+        text = tu_read_file(victim);
+        CHECK(text != NULL && strcmp(text, "keep me\n") == 0, "the victim is untouched"); ok++;
+        free(text);
+        CHECK(file_holds_rows(path, 10), "the log is written under its own name"); ok++;
+        CHECK(remove(t) == 0, "the planted link is still there, not followed or removed"); ok++;
+        remove(victim);
+        remove(path);
     }
 
     /* 4. Free without finish (the benchmark, an error before the loop). */

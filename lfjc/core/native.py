@@ -29,7 +29,10 @@ import casadi as ca
 import numpy as np
 
 
-class CacheError(RuntimeError):
+from lfjc.core.trust import TrustError, untrusted
+
+
+class CacheError(TrustError):
     """The compile cache cannot be used safely; the message is one line."""
 
 
@@ -39,13 +42,19 @@ def cache_dir() -> Path:
 
 
 def private_dir(d: Path) -> Path:
-    """Create ``d`` (mode 0700) if needed; refuse it if group or others may write to it."""
-    d.mkdir(parents=True, exist_ok=True, mode=0o700)
-    st = d.stat()
-    if st.st_mode & (stat.S_IWGRP | stat.S_IWOTH) and not st.st_mode & stat.S_ISVTX:
-        raise CacheError(f"compile cache {d} is writable by other users: chmod go-w it or set LFJC_CACHE_DIR")
-    if hasattr(os, "getuid") and st.st_uid != os.getuid():
-        raise CacheError(f"compile cache {d} belongs to another user: set LFJC_CACHE_DIR")
+    """Create ``d`` (mode 0700) if needed; refuse it unless it is a directory of the user's
+    that no other user can write (:mod:`lfjc.core.trust`; a sticky world-writable directory
+    is refused too: another user's library planted in it would be loaded)."""
+    try:
+        d.mkdir(parents=True, exist_ok=True, mode=0o700)
+    except OSError as exc:
+        raise CacheError(f"compile cache {str(d)!r} cannot be created: {exc.strerror or exc} "
+                         f"(set LFJC_CACHE_DIR to a directory of yours)") from None
+    if not d.is_dir():
+        raise CacheError(f"compile cache {str(d)!r} is not a directory (set LFJC_CACHE_DIR to a directory of yours)")
+    why = untrusted(d, "compile cache")
+    if why:
+        raise CacheError(f"{why}: chmod go-w it, or set LFJC_CACHE_DIR to a directory of yours")
     return d
 
 

@@ -51,13 +51,32 @@ def is_project(d: Path) -> bool:
 
 def find_project(start: Path | None = None) -> Path | None:
     """The nearest of ``start`` (default: the working directory) and its parents that holds a
-    project, or ``None``."""
+    project, or ``None``. Whether it may be used is :func:`project_untrusted`'s question."""
     here = Path.cwd() if start is None else Path(start)
     here = here.resolve()
     pkg = package_dir()
     for d in (here, *here.parents):
         if d != pkg and is_project(d):  # the installed package holds configs/ and generated_c/ too
             return d
+    return None
+
+
+def project_untrusted(d: Path | None) -> str | None:
+    """Why the project directory ``d`` must not be used (``None``: it may): it, its marker or
+    config, or its ``build/`` (where ``lfjc run`` executes the harness from) belongs to another
+    user or is writable by others (:mod:`lfjc.core.trust`). A project planted in a shared
+    directory would otherwise have its CMake files configured and its binaries run."""
+    if d is None:
+        return None
+    from lfjc.core.trust import untrusted
+    for p, what in ((d, "project directory"), (d / MARKER, "project marker"),
+                    (d / "configs", "project directory"), (d / "generated_c", "project directory"),
+                    (d / "firmware_harness", "project directory"), (d / "build", "build directory"),
+                    (d / "build" / "fw", "build directory")):
+        if p.exists() or p.is_symlink():
+            why = untrusted(p, what)
+            if why:
+                return why
     return None
 
 
@@ -108,8 +127,12 @@ def check_writable(path: Path) -> Path:
     return Path(path)
 
 
-PROJECT_DIR: Path | None = find_project()
-"""The project directory, or ``None`` outside any project."""
+_FOUND: Path | None = find_project()
+UNTRUSTED: str | None = project_untrusted(_FOUND)
+"""Why the project found is not used (the command line refuses to run with it), else ``None``."""
+
+PROJECT_DIR: Path | None = None if UNTRUSTED else _FOUND
+"""The project directory, or ``None`` outside any project (or inside an untrusted one)."""
 
 WORK_DIR: Path = PROJECT_DIR if PROJECT_DIR is not None else Path.cwd().resolve()
 """Where default outputs go: the project directory, else the working directory."""
