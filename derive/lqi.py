@@ -21,6 +21,9 @@ equilibria of the plant at 0 V, so a set-point is an operating point), at T_s wi
 clamped command actually sent; its gain is 0 when design_delay = 0). Anti-windup by
 conditional integration: xi is held while the command saturates and the error would drive
 it further into the limit.
+
+The gains are solved in extended precision and rounded once to double, as the LQR's
+(:mod:`lfjc.model.extended`; derive/lqr.py), so that they are the same on every CPU.
 """
 
 from __future__ import annotations
@@ -30,33 +33,57 @@ import numpy as np
 from scipy.linalg import solve_discrete_are
 
 from lfjc.derive import ControllerLaw
-from lfjc.derive.lqr import bryson_weights, zoh
-from lfjc.model import linearize
+from lfjc.derive.lqr import bryson_weights, bryson_weights_ext, check_against_double, zoh_ext
+from lfjc.model import extended, linearize
 from lfjc.model.sensor import saturate
 
 PARAM_NAMES = ("K_xc", "K_xjc", "K_vc", "K_vjc", "K_xi", "K_uprev")
 
 
-def augmented_model(cfg, delay: int):
-    """``(Aa, Ba)`` of the sampled plant with the integral state (and the delayed command)."""
+def augmented_model(cfg, delay: int, extended_precision: bool = False):
+    """``(Aa, Ba)`` of the sampled plant with the integral state (and the delayed command):
+    numpy arrays (rounded to double), or, with ``extended_precision``, extended-precision
+    matrices in the precision of the enclosing block (lfjc.model.extended)."""
+    if not extended_precision:
+        with extended.precision():
+            Aa, Ba = augmented_model(cfg, delay, True)
+            return extended.to_double(Aa), extended.to_double(Ba)
     A, B = linearize(cfg)
-    T_s = cfg.sampling.T_s
-    Ad, Bd = zoh(A, B, T_s)
+    T_s = extended.num(cfg.sampling.T_s)
+    Ad, Bd = zoh_ext(A, B, T_s)
     n = 5 + delay
-    Aa = np.zeros((n, n))
-    Ba = np.zeros((n, 1))
-    Aa[:4, :4] = Ad
-    Aa[4, 1], Aa[4, 4] = T_s, 1.0
+    Aa, Ba = extended.zeros(n, n), extended.zeros(n, 1)
+    extended.put(Aa, 0, 0, Ad)
+    Aa[4][1], Aa[4][4] = T_s, extended.num(1)
     if delay:
-        Aa[:4, 5:6] = Bd
-        Ba[5, 0] = 1.0
+        extended.put(Aa, 0, 5, Bd)
+        Ba[5][0] = extended.num(1)
     else:
-        Ba[:4] = Bd
+        extended.put(Ba, 0, 0, Bd)
     return Aa, Ba
 
 
 def lqi_gain(cfg) -> np.ndarray:
     """The 6 gains ``[K_e (4), K_xi, K_uprev]`` (V per SI unit; K_uprev = 0 without delay)."""
+    return check_against_double(lqi_gain_extended(cfg), _lqi_gain_double(cfg), "LQI")
+
+
+def lqi_gain_extended(cfg, dps: int = extended.DPS) -> np.ndarray:
+    """:func:`lqi_gain` solved at ``dps`` digits (lfjc.model.extended) and rounded to double,
+    without the check against the double-precision solution."""
+    delay = int(cfg.lqi.design_delay)
+    with extended.precision(dps):
+        Aa, Ba = augmented_model(cfg, delay, True)
+        Q, R = bryson_weights_ext(cfg.lqr)
+        Qa = extended.zeros(len(Aa), len(Aa))
+        extended.put(Qa, 0, 0, Q)
+        Qa[4][4] = 1 / extended.num(cfg.lqi.integral_budget) ** 2
+        K = extended.to_double(extended.dlqr_gain(Aa, Ba, Qa, R)).ravel()
+    return np.concatenate([K, np.zeros(6 - K.size)])
+
+
+def _lqi_gain_double(cfg) -> np.ndarray:
+    """The same design in double precision (scipy), the check of :func:`lqi_gain`."""
     delay = int(cfg.lqi.design_delay)
     Aa, Ba = augmented_model(cfg, delay)
     Q, R = bryson_weights(cfg.lqr)

@@ -20,8 +20,8 @@ extern "C" {
 /* The config's gains (those baked into lfjc_lqi_init/_step), initialiser for
  * lfjc_real[LFJC_LQI_NP]. */
 #define LFJC_LQI_P_DEFAULT { \
-    1802.890389291792, -278.2061798341521, 38.284358832725, 32.43834943392395, \
-    954.087860353323, 0.09255532638584192 }
+    1802.890389291876, -278.20617983416935, 38.28435883272629, 32.43834943392533, \
+    954.0878603529032, 0.09255532638584503 }
 
 /* Structure of the runtime-gain functions: SHA-256 of the gain names and of
  * lfjc_lqi_p_casadi.c (unchanged by a gain edit). Gains made for another structure must be

@@ -20,8 +20,8 @@ extern "C" {
 /* The config's gains (those baked into lfjc_lqr_init/_step), initialiser for
  * lfjc_real[LFJC_LQR_NP]. */
 #define LFJC_LQR_P_DEFAULT { \
-    1773.7924833942511, -302.59404797369626, 38.00807910432753, 31.010102148611757, \
-    0.09190681132495536 }
+    1773.7924833942905, -302.5940479737722, 38.00807910432795, 31.010102148611374, \
+    0.09190681132495633 }
 
 /* Structure of the runtime-gain functions: SHA-256 of the gain names and of
  * lfjc_lqr_p_casadi.c (unchanged by a gain edit). Gains made for another structure must be

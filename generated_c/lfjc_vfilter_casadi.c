@@ -64,18 +64,16 @@ static const casadi_int casadi_s1[3] = {4, 1, 1};
 /* lfjc_vfilter_casadi_init:(pos[2])->(z[4]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a0, a1, a2;
-  a0=1.0132118364233774e-05;
+  a0=1.0132118364233778e-05;
   a1=arg[0]? arg[0][0] : 0;
-  a2=(a0*a1);
-  if (res[0]!=0) res[0][0]=a2;
-  a2=4.0438485644243298e-19;
-  a1=(a2*a1);
+  a1=(a0*a1);
+  if (res[0]!=0) res[0][0]=a1;
+  a1=0.;
   if (res[0]!=0) res[0][1]=a1;
-  a1=arg[0]? arg[0][1] : 0;
-  a0=(a0*a1);
+  a2=arg[0]? arg[0][1] : 0;
+  a0=(a0*a2);
   if (res[0]!=0) res[0][2]=a0;
-  a2=(a2*a1);
-  if (res[0]!=0) res[0][3]=a2;
+  if (res[0]!=0) res[0][3]=a1;
   return 0;
 }
 
@@ -176,33 +174,32 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   if (res[0]!=0) res[0][1]=a00;
   a00=9.6225534102632049e-01;
   a05=(a00*a01);
-  a08=7.6486670467791791e-04;
+  a08=7.6486670467791802e-04;
   a09=(a08*a04);
   a05=(a05+a09);
-  a09=3.8243335233895903e-07;
+  a09=3.8243335233895897e-07;
   a10=(a09*a06);
   a05=(a05+a10);
   if (res[1]!=0) res[1][0]=a05;
   a05=-7.5489317947358941e+01;
   a01=(a05*a01);
-  a10=5.2973340935583602e-01;
+  a10=5.2973340935583590e-01;
   a04=(a10*a04);
   a01=(a01+a04);
-  a04=7.6486670467791802e-04;
-  a06=(a04*a06);
+  a06=(a08*a06);
   a01=(a01+a06);
   if (res[1]!=0) res[1][1]=a01;
   a00=(a00*a02);
-  a08=(a08*a07);
-  a00=(a00+a08);
+  a01=(a08*a07);
+  a00=(a00+a01);
   a09=(a09*a03);
   a00=(a00+a09);
   if (res[1]!=0) res[1][2]=a00;
   a05=(a05*a02);
   a10=(a10*a07);
   a05=(a05+a10);
-  a04=(a04*a03);
-  a05=(a05+a04);
+  a08=(a08*a03);
+  a05=(a05+a08);
   if (res[1]!=0) res[1][3]=a05;
   return 0;
 }

@@ -4,7 +4,8 @@ derivative, the voltage clamp and the DAC.
 Quanser's IP02 labs estimate velocities with ``wc^2 s / (s^2 + 2 zeta wc s + wc^2)``
 (zeta = 0.9, wc = 2 pi 50 rad/s). It is discretized by Tustin at T_s and wrapped as the
 CasADi Function ``vfilter_step`` for both carts, so the simulator and the generated C run
-the same filter.
+the same filter. Its matrices and rest state are computed in extended precision and rounded
+once to double (:mod:`lfjc.model.extended`), so the generated C is the same on every CPU.
 """
 
 from __future__ import annotations
@@ -14,22 +15,36 @@ import math
 import casadi as ca
 import numpy as np
 
+from lfjc.model import extended
+
 NZ = 4  # two filter states per cart
 
 
+def _filter_matrices_ext(cutoff_hz: float, zeta: float, T_s: float):
+    """:func:`filter_matrices` and the rest state per unit position, not rounded (in the
+    precision of the enclosing ``extended.precision`` block)."""
+    wc = 2 * extended.pi() * extended.num(cutoff_hz)
+    z = extended.num(zeta)
+    zero, one = extended.num(0), extended.num(1)
+    A = [[zero, one], [-wc**2, -2 * z * wc]]
+    B = [[zero], [one]]
+    C = [[zero, wc**2]]
+    D = [[zero]]
+    Ad, Bd, Cd, Dd = extended.tustin(A, B, C, D, extended.num(T_s))
+    # At rest the continuous states are xi = (p / wc^2, 0). Tustin keeps the DC gain, and the
+    # discrete steady state for a constant input solves z = Ad z + Bd p.
+    ss = extended.solve(extended.sub(extended.eye(2), Ad), Bd)
+    return (Ad, Bd, Cd, Dd), ss
+
+
 def filter_matrices(cutoff_hz: float, zeta: float, T_s: float):
-    """Discrete ``(Ad, Bd, Cd, Dd)`` of one cart's filtered derivative (Tustin).
+    """Discrete ``(Ad, Bd, Cd, Dd)`` of one cart's filtered derivative (Tustin), numpy arrays.
 
     Continuous realisation: xi1' = xi2, xi2' = -wc^2 xi1 - 2 zeta wc xi2 + p, v = wc^2 xi2.
     """
-    from scipy.signal import cont2discrete  # imported here: scipy.signal costs ~1 s to load
-    wc = 2 * math.pi * cutoff_hz
-    A = np.array([[0.0, 1.0], [-wc**2, -2 * zeta * wc]])
-    B = np.array([[0.0], [1.0]])
-    C = np.array([[0.0, wc**2]])
-    D = np.zeros((1, 1))
-    Ad, Bd, Cd, Dd, _ = cont2discrete((A, B, C, D), T_s, method="bilinear")
-    return Ad, Bd, Cd, Dd
+    with extended.precision():
+        mats, _ = _filter_matrices_ext(cutoff_hz, zeta, T_s)
+        return tuple(extended.to_double(M) for M in mats)
 
 
 def vfilter_functions(cutoff_hz: float, zeta: float, T_s: float):
@@ -38,7 +53,10 @@ def vfilter_functions(cutoff_hz: float, zeta: float, T_s: float):
     ``vfilter_init: pos[2] -> z[4]`` is the filter at rest at ``pos`` (estimate 0);
     ``vfilter_step: (pos[2], z[4]) -> (vel[2], z_next[4])``.
     """
-    Ad, Bd, Cd, Dd = filter_matrices(cutoff_hz, zeta, T_s)
+    with extended.precision():
+        mats, ss = _filter_matrices_ext(cutoff_hz, zeta, T_s)
+        Ad, Bd, Cd, Dd = (extended.to_double(M) for M in mats)
+        ss = extended.to_double(ss).ravel()
     pos = ca.SX.sym("pos", 2)
     z = ca.SX.sym("z", NZ)
     vel, zn = [], []
@@ -48,9 +66,6 @@ def vfilter_functions(cutoff_hz: float, zeta: float, T_s: float):
         zn.append(ca.mtimes(ca.DM(Ad), zk) + ca.DM(Bd) * pos[k])
     step = ca.Function("vfilter_step", [pos, z], [ca.vertcat(*vel), ca.vertcat(*zn)],
                        ["pos", "z"], ["vel", "z_next"])
-    # At rest the continuous states are xi = (p / wc^2, 0). Tustin keeps the DC gain, and the
-    # discrete steady state for a constant input solves z = Ad z + Bd p.
-    ss = np.linalg.solve(np.eye(2) - Ad, Bd).ravel()
     z0 = ca.vertcat(ss[0] * pos[0], ss[1] * pos[0], ss[0] * pos[1], ss[1] * pos[1])
     init = ca.Function("vfilter_init", [pos], [z0], ["pos"], ["z"])
     return init, step

@@ -66,16 +66,14 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   casadi_real a0, a1, a2;
   a0=1.0132118e-05f;
   a1=arg[0]? arg[0][0] : 0;
-  a2=(a0*a1);
-  if (res[0]!=0) res[0][0]=a2;
-  a2=4.0438485e-19f;
-  a1=(a2*a1);
+  a1=(a0*a1);
+  if (res[0]!=0) res[0][0]=a1;
+  a1=0.0f;
   if (res[0]!=0) res[0][1]=a1;
-  a1=arg[0]? arg[0][1] : 0;
-  a0=(a0*a1);
+  a2=arg[0]? arg[0][1] : 0;
+  a0=(a0*a2);
   if (res[0]!=0) res[0][2]=a0;
-  a2=(a2*a1);
-  if (res[0]!=0) res[0][3]=a2;
+  if (res[0]!=0) res[0][3]=a1;
   return 0;
 }
 
@@ -188,21 +186,20 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a10=0.5297334f;
   a04=(a10*a04);
   a01=(a01+a04);
-  a04=0.0007648667f;
-  a06=(a04*a06);
+  a06=(a08*a06);
   a01=(a01+a06);
   if (res[1]!=0) res[1][1]=a01;
   a00=(a00*a02);
-  a08=(a08*a07);
-  a00=(a00+a08);
+  a01=(a08*a07);
+  a00=(a00+a01);
   a09=(a09*a03);
   a00=(a00+a09);
   if (res[1]!=0) res[1][2]=a00;
   a05=(a05*a02);
   a10=(a10*a07);
   a05=(a05+a10);
-  a04=(a04*a03);
-  a05=(a05+a04);
+  a08=(a08*a03);
+  a05=(a05+a08);
   if (res[1]!=0) res[1][3]=a05;
   return 0;
 }
