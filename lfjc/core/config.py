@@ -13,6 +13,7 @@ import dataclasses
 import hashlib
 import math
 import numbers
+import sys
 import tomllib
 import typing
 from dataclasses import dataclass, field
@@ -416,13 +417,10 @@ class AGDIGains:
                                    "plestan: projection bound of K_i", lo_open=True)
 
     def validate(self):
-        if self.C_hat0_o > self.C_hat_max_o:
-            return ("C_hat0_o", "must not exceed C_hat_max_o")
-        if self.C_hat0_i > self.C_hat_max_i:
-            return ("C_hat0_i", "must not exceed C_hat_max_i")
-        for loop in ("o", "i"):
-            if getattr(self, f"plestan_floor_{loop}") > getattr(self, f"plestan_max_{loop}"):
-                return (f"plestan_floor_{loop}", f"must not exceed plestan_max_{loop}")
+        for lo, hi in (("C_hat0_o", "C_hat_max_o"), ("C_hat0_i", "C_hat_max_i"),
+                       ("plestan_floor_o", "plestan_max_o"), ("plestan_floor_i", "plestan_max_i")):
+            if getattr(self, lo) > getattr(self, hi):
+                return (lo, f"must not exceed {hi} = {getattr(self, hi)!r}, got {getattr(self, lo)!r}")
         return None
 
 
@@ -653,6 +651,16 @@ def _toml_value(v) -> str:
     return str(v)
 
 
+def shown(value) -> str:
+    """A TOML value as an error message echoes it: ``repr`` of a scalar, the kind of an array
+    or a table (whose repr could be nested thousands deep)."""
+    if isinstance(value, list):
+        return f"an array of {len(value)}"
+    if isinstance(value, dict):
+        return "a table"
+    return repr(value)
+
+
 def _type_name(t) -> str:
     return {float: "a number", int: "an integer", bool: "true or false", str: "a string"}[t]
 
@@ -660,24 +668,27 @@ def _type_name(t) -> str:
 def _coerce(where: str, value, ftype, meta):
     if ftype is bool:
         if not isinstance(value, bool):
-            raise ConfigError(f"{where}: expected true or false, got {value!r}")
+            raise ConfigError(f"{where}: expected true or false, got {shown(value)}")
         return value
     if ftype is int:
         if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-            raise ConfigError(f"{where}: expected an integer, got {value!r}")
+            raise ConfigError(f"{where}: expected an integer, got {shown(value)}")
         return int(value)
     if ftype is float:
         if isinstance(value, bool) or not isinstance(value, numbers.Real):
-            raise ConfigError(f"{where}: expected a number, got {value!r}")
-        value = float(value)
+            raise ConfigError(f"{where}: expected a number, got {shown(value)}")
+        try:
+            value = float(value)
+        except OverflowError:  # a TOML integer beyond the double range
+            raise ConfigError(f"{where}: beyond the double range (1.8e308), got {shown(value)}") from None
         if not math.isfinite(value):
-            raise ConfigError(f"{where}: must be finite, got {value!r}")
+            raise ConfigError(f"{where}: must be finite, got {shown(value)}")
         return value
     if ftype is str:
         if not isinstance(value, str):
-            raise ConfigError(f"{where}: expected a string, got {value!r}")
+            raise ConfigError(f"{where}: expected a string, got {shown(value)}")
         if "choices" in meta and value not in meta["choices"]:
-            raise ConfigError(f"{where}: must be one of {', '.join(meta['choices'])}, got {value!r}")
+            raise ConfigError(f"{where}: must be one of {', '.join(meta['choices'])}, got {shown(value)}")
         return value
     raise TypeError(ftype)
 
@@ -709,8 +720,11 @@ def plant_modes(plant, K_s_factor=1.0, m_jc_factor=1.0, B_eq_extra=0.0, B_eqjc_e
 
     p = dataclasses.replace(plant, K_s=plant.K_s * K_s_factor, m_jc=plant.m_jc * m_jc_factor,
                             B_eq=plant.B_eq + B_eq_extra, B_eqjc=plant.B_eqjc + B_eqjc_extra)
-    A = np.array([state_derivative(*np.eye(4)[i], 0.0, p) for i in range(4)], dtype=float).T
-    return np.linalg.eigvals(A)
+    with np.errstate(all="ignore"):  # a plant beyond the double range is refused by its modes, silently
+        A = np.array([state_derivative(*np.eye(4)[i], 0.0, p) for i in range(4)], dtype=float).T
+        if not np.all(np.isfinite(A)):
+            return np.full(4, np.inf + 0j)
+        return np.linalg.eigvals(A)
 
 
 # RK4 on x' = lambda x is stable up to |lambda h| = 2.8 and accurate to about 2 % per step at
@@ -721,15 +735,40 @@ RK4_MAX_LAMBDA_H = 1.0
 def _check_plant_modes(s: dict, path: str) -> None:
     """The plant (nominal and as the twin simulates it) must be sampled above its fastest
     oscillation (Nyquist) and be integrated stably and accurately by RK4 at T_s / substeps."""
-    plant, tw, smp = s["plant"], s["twin"], s["sampling"]
-    T_s = 1.0 / smp.sample_rate
-    h = T_s / smp.rk4_substeps
+    plant, tw = s["plant"], s["twin"]
     variants = [("", plant_modes(plant))]
     twin = plant_modes(plant, tw.mismatch_K_s, tw.mismatch_m_jc,
                        plant.B_eq * (tw.mismatch_B_eq - 1) + tw.coulomb_c / tw.coulomb_velocity,
                        plant.B_eqjc * (tw.mismatch_B_eqjc - 1) + tw.coulomb_jc / tw.coulomb_velocity)
     variants.append((" (as the [twin] simulates it: mismatch and Coulomb friction slope)", twin))
+    _check_modes(plant, s["sampling"], variants, path)
+
+
+def check_simulated_plant(plant, sampling, where: str, what: str, coulomb=(0.0, 0.0),
+                          coulomb_velocity: float = 1.0) -> None:
+    """The plausibility check of a config's plant applied to a plant another input simulates
+    (a scenario's mismatched plant, ``what`` saying so in the errors): every parameter within
+    the bounds of ``[plant]``, and the modes, with the slope of the Coulomb friction
+    ``coulomb`` (N, cart and joint cart) linearized, sampled and integrated as
+    :func:`_check_plant_modes` requires. :class:`ConfigError` naming ``where``."""
+    for f in dataclasses.fields(plant):
+        v = getattr(plant, f.name)
+        problem = f.metadata["check"](v)
+        if problem:
+            raise ConfigError(f"{where}: [plant].{f.name} {what} = {v!r}: {problem}")
+    lam = plant_modes(plant, B_eq_extra=coulomb[0] / coulomb_velocity, B_eqjc_extra=coulomb[1] / coulomb_velocity)
+    _check_modes(plant, sampling, [(f" {what}", lam)], where)
+
+
+def _check_modes(plant, smp, variants, path: str) -> None:
+    import numpy as np
+
+    T_s = 1.0 / smp.sample_rate
+    h = T_s / smp.rk4_substeps
     for what, lam in variants:
+        if not np.all(np.isfinite(lam)):
+            raise ConfigError(f"{path}: [plant]{what}: its modes are beyond the double range (no plant "
+                              f"the sampled loop or RK4 can follow)")
         osc = float(max(abs(lam.imag)))
         if osc >= math.pi / T_s:
             raise ConfigError(
@@ -795,7 +834,14 @@ def check_run(cfg: Config, duration=None, frequency=None, amplitude=None) -> Non
             cfg.replace("reference", **{key: value})
         except ConfigError as exc:
             why = str(exc).split(": ", 2)[-1]
-            raise ConfigError(f"--{key} {value:g}: {why}") from None
+            raise ConfigError(f"--{key} {exact(value)}: {why}") from None
+
+
+def exact(v: float) -> str:
+    """A number as short as ``:g`` writes it when that is the same number, else ``repr`` (all
+    the digits): an error about ``--amplitude 0.3000001`` must not call it 0.3."""
+    short = f"{v:g}"
+    return short if float(short) == v else repr(float(v))
 
 
 def build_section(section: str, cls: type, table, path: str):
@@ -835,7 +881,12 @@ def parse_toml(text: str, path: str = "<string>") -> dict:
     """The tables of TOML ``text``; :class:`ConfigError` (one line) when it is not TOML."""
     try:
         return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
+    except RecursionError:
+        raise ConfigError(f"{path}: not valid TOML: arrays or tables nested too deep") from None
+    except ValueError as exc:  # TOMLDecodeError, or Python's limit of 4300 digits of an integer
+        if not isinstance(exc, tomllib.TOMLDecodeError) and "integer string conversion" in str(exc):
+            raise ConfigError(f"{path}: not valid TOML: an integer of more than "
+                              f"{sys.get_int_max_str_digits()} digits") from None
         raise ConfigError(f"{path}: not valid TOML: {_one_line(exc)}") from None
 
 
@@ -875,9 +926,9 @@ def read_toml(path) -> dict:
     return parse_toml(read_config_text(p, "TOML overlay"), str(p))
 
 
-def read_config_text(p: Path, what: str = "config file") -> str:
+def read_config_text(p: Path, what: str = "config file", limit: int = MAX_CONFIG_BYTES) -> str:
     """The text of a config-like file (``what``: its kind, for the errors): a regular file of
-    at most ``MAX_CONFIG_BYTES``, UTF-8."""
+    at most ``limit`` bytes (``MAX_CONFIG_BYTES``), UTF-8."""
     import os
     import stat
 
@@ -893,10 +944,12 @@ def read_config_text(p: Path, what: str = "config file") -> str:
             raise ConfigError(f"{p}: is a directory, expected a {what}")
         if not stat.S_ISREG(st.st_mode):
             raise ConfigError(f"{p}: not a regular file (a FIFO, device or socket), expected a {what}")
-        if st.st_size > MAX_CONFIG_BYTES:
-            raise ConfigError(f"{p}: {st.st_size} bytes, more than a {what}'s {MAX_CONFIG_BYTES} bytes")
+        if st.st_size > limit:
+            raise ConfigError(f"{p}: {st.st_size} bytes, more than a {what}'s {limit} bytes")
         with os.fdopen(fd, "rb", closefd=False) as fh:
-            raw = fh.read(MAX_CONFIG_BYTES + 1)
+            raw = fh.read(limit + 1)
+        if len(raw) > limit:  # grew while it was read
+            raise ConfigError(f"{p}: more than a {what}'s {limit} bytes")
     except OSError as exc:
         raise ConfigError(f"{p}: cannot read: {_one_line(exc.strerror or exc)}") from None
     finally:

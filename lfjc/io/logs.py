@@ -345,6 +345,7 @@ def _load_mat(path: Path, mapping, need) -> dict:
         head = fh.read(128)
         if b"MATLAB 7.3" in head[:116] or head[:8] == b"\x89HDF\r\n\x1a\n":
             raise LogError(f"{path}: a MATLAB v7.3 (HDF5) file; save it with save(..., '-v7') and read it again")
+        _check_inflated(fh, path)
         fh.seek(0)
         try:
             mat = sio.loadmat(fh, squeeze_me=False, struct_as_record=True)
@@ -394,6 +395,59 @@ def _load_mat(path: Path, mapping, need) -> dict:
     return cols
 
 
+_MI_COMPRESSED = 15  # the MAT-file v7 data type of a zlib-compressed element
+
+
+def _check_inflated(fh, path, limit: int = MAX_MAT_BYTES) -> None:
+    """Refuse a MATLAB v5/v7 file whose elements hold more than ``limit`` bytes once inflated,
+    before ``scipy.io.loadmat`` inflates them: a compressed element is inflated as a stream
+    here (``max_length`` bounded, nothing kept) and counted, so that a small zlib bomb (a
+    1.6 MB file of 3.1 GB) is refused after reading ``limit`` bytes of its output. The limit is
+    that of a file read whole: what a log holds is at most ``MAX_MAT_BYTES``, compressed or not.
+    A file this walk cannot follow (damaged, v4) is left to scipy's reader to refuse."""
+    import struct
+    import zlib
+
+    fh.seek(0)
+    head = fh.read(128)
+    order = {b"IM": "<", b"MI": ">"}.get(head[126:128])
+    if len(head) < 128 or order is None:
+        return
+    total = 0
+
+    def count(n):
+        nonlocal total
+        total += n
+        if total > limit:
+            raise LogError(f"{path}: holds more than {limit >> 20} MiB once inflated, more than is read "
+                           f"for a .mat log")
+    while True:
+        tag = fh.read(8)
+        if len(tag) < 8:
+            return
+        mtype, nbytes = struct.unpack(order + "II", tag)
+        if mtype >> 16:  # a small data element: its data are inside the tag
+            continue
+        if mtype != _MI_COMPRESSED:
+            count(nbytes)
+            fh.seek(nbytes, 1)
+            continue
+        inflate = zlib.decompressobj()
+        left = nbytes
+        try:
+            while left > 0 and not inflate.eof:
+                chunk = fh.read(min(left, 1 << 16))
+                if not chunk:
+                    return
+                left -= len(chunk)
+                while chunk and not inflate.eof:
+                    count(len(inflate.decompress(chunk, 1 << 20)))
+                    chunk = inflate.unconsumed_tail
+        except zlib.error:
+            return
+        fh.seek(left, 1)
+
+
 def _vector(a):
     a = np.asarray(a)
     if a.dtype.kind not in "fiub" or a.ndim > 2 or (a.ndim == 2 and min(a.shape) != 1):
@@ -418,14 +472,19 @@ def _mat_signals(path, vars_: dict):
                                f"'Structure With Time' format)")
             times[name] = t
             sig = np.asarray(s["signals"])
+            if sig.dtype.names is None or "values" not in sig.dtype.names:
+                raise LogError(f"{path}: {name}.signals is not a structure with values (save with the "
+                               f"'Structure With Time' format)")
             k = 0
             for port in sig.flat:       # one element per port; columns numbered across them
                 vals = np.asarray(port["values"])
                 if vals.dtype.kind not in "fiub":
                     raise LogError(f"{path}: {name}.signals.values is not numeric")
                 vals = vals.astype(float)
-                if vals.ndim == 3:      # Simulink writes a matrix signal as (rows, cols, N)
-                    raise LogError(f"{path}: {name}.signals.values is 3-D; log vector signals")
+                if vals.ndim >= 3:      # Simulink writes a matrix signal as (rows, cols, N)
+                    raise LogError(f"{path}: {name}.signals.values is {vals.ndim}-D; log vector signals")
+                if vals.size == 0:
+                    raise LogError(f"{path}: {name}.signals.values is empty")
                 if vals.ndim == 1:
                     vals = vals[:, None]
                 if vals.shape[0] != t.size and vals.shape[1] == t.size:
@@ -438,7 +497,7 @@ def _mat_signals(path, vars_: dict):
                     if len(labels) == vals.shape[1] and _NAME.match(labels[j]):
                         signals.setdefault(labels[j], vals[:, j])
             continue
-        if v.dtype.kind not in "fiub":
+        if v.dtype.kind not in "fiub" or v.size == 0:  # an empty variable holds no signal
             continue
         vec = _vector(v)
         if vec is not None:

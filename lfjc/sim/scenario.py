@@ -52,7 +52,7 @@ from pathlib import Path
 import numpy as np
 
 from lfjc.core import project
-from lfjc.core.config import ConfigError, parse_toml, read_config_text
+from lfjc.core.config import ConfigError, parse_toml, read_config_text, shown
 from lfjc.model.delay import MAX_DELAY
 from lfjc.model.disturbance import SHAPES as DISTURBANCE_SHAPES
 from lfjc.model.disturbance import shape_samples
@@ -173,10 +173,28 @@ class Scenario:
 
 # --- loading ---------------------------------------------------------------------------------
 
+# What the harness's scenario reader takes (firmware_harness/src/scenario.c, scenario.h): a
+# name of at most 63 bytes, at most SCN_MAX_DIST disturbances, a noise seed of at most 4e9.
+# A scenario is checked against these when it is read, so that ``lfjc run --scenario`` never
+# hands the harness a file it refuses.
+HARNESS_NAME_BYTES = 63
+HARNESS_MAX_DISTURBANCES = 32
+HARNESS_MAX_SEED = 4_000_000_000
+
+
+def _twin_bounds(key):
+    """``(lo, hi, lo_open)`` of ``[twin].key``: the scenario's friction has the twin's bounds."""
+    from lfjc.core.config import TwinParams
+    return next(f for f in dataclasses.fields(TwinParams) if f.name == key).metadata["bounds"]
+
+
 def _num(where, v, lo=None, hi=None, lo_open=False):
     if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise ConfigError(f"{where}: expected a number, got {v!r}")
-    v = float(v)
+        raise ConfigError(f"{where}: expected a number, got {shown(v)}")
+    try:
+        v = float(v)
+    except OverflowError:  # a TOML integer beyond the double range
+        raise ConfigError(f"{where}: beyond the double range (1.8e308), got {v!r}") from None
     if not math.isfinite(v):
         raise ConfigError(f"{where}: must be finite, got {v!r}")
     if lo is not None and (v <= lo if lo_open else v < lo):
@@ -210,25 +228,29 @@ def parse_scenario(text: str, path: str = "<string>") -> Scenario:
     name = sc.get("name")
     if not isinstance(name, str) or not name or not all(c.isalnum() or c in "_-." for c in name):
         raise ConfigError(f"{path}: [scenario].name: expected a non-empty name of letters, digits, "
-                          f"'_', '-', '.', got {name!r}")
+                          f"'_', '-', '.', got {shown(name)}")
+    if len(name.encode()) > HARNESS_NAME_BYTES:
+        raise ConfigError(f"{path}: [scenario].name: {len(name.encode())} bytes, more than the "
+                          f"{HARNESS_NAME_BYTES} the harness keeps")
     desc = sc.get("description", "")
     if not isinstance(desc, str):
-        raise ConfigError(f"{path}: [scenario].description: expected a string, got {desc!r}")
+        raise ConfigError(f"{path}: [scenario].description: expected a string, got {shown(desc)}")
     kw = {"name": name, "description": desc}
 
     se = _table(path, data, "sensor", ("path", "quantization", "noise_std", "noise_seed"))
     sensor = se.get("path", "ideal")
     if sensor not in SENSOR_PATHS:
-        raise ConfigError(f"{path}: [sensor].path: must be one of {', '.join(SENSOR_PATHS)}, got {sensor!r}")
+        raise ConfigError(f"{path}: [sensor].path: must be one of {', '.join(SENSOR_PATHS)}, got {shown(sensor)}")
     kw["sensor"] = sensor
     q = se.get("quantization", False)
     if not isinstance(q, bool):
-        raise ConfigError(f"{path}: [sensor].quantization: expected true or false, got {q!r}")
+        raise ConfigError(f"{path}: [sensor].quantization: expected true or false, got {shown(q)}")
     kw["quantization"] = q
     kw["noise_std"] = _num(f"{path}: [sensor].noise_std", se.get("noise_std", 0.0), 0.0, 1e-3)
     seed = se.get("noise_seed", 0)
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ConfigError(f"{path}: [sensor].noise_seed: expected an integer >= 0, got {seed!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= HARNESS_MAX_SEED:
+        raise ConfigError(f"{path}: [sensor].noise_seed: expected an integer from 0 to {HARNESS_MAX_SEED} "
+                          f"(what the harness reads), got {shown(seed)}")
     kw["noise_seed"] = seed
     if sensor == "ideal" and (q or kw["noise_std"] > 0):
         key = "quantization" if q else "noise_std"
@@ -238,10 +260,10 @@ def parse_scenario(text: str, path: str = "<string>") -> Scenario:
     kw["delay"] = _num(f"{path}: [delay].samples", de.get("samples", 0.0), 0.0, MAX_DELAY)
 
     fr = _table(path, data, "friction", ("coulomb_c", "coulomb_jc", "coulomb_velocity", "viscous_c", "viscous_jc"))
-    for k in ("coulomb_c", "coulomb_jc", "viscous_c", "viscous_jc"):
+    for k in ("viscous_c", "viscous_jc"):
         kw[k] = _num(f"{path}: [friction].{k}", fr.get(k, 0.0), 0.0, 100.0)
-    kw["coulomb_velocity"] = _num(f"{path}: [friction].coulomb_velocity", fr.get("coulomb_velocity", 0.002),
-                                  0.0, 1.0, lo_open=True)
+    for k, default in (("coulomb_c", 0.0), ("coulomb_jc", 0.0), ("coulomb_velocity", 0.002)):
+        kw[k] = _num(f"{path}: [friction].{k}", fr.get(k, default), *_twin_bounds(k))
 
     mm = _table(path, data, "mismatch", PARAM_NAMES)
     kw["mismatch"] = tuple((k, _num(f"{path}: [mismatch].{k}", v, 0.0, 100.0, lo_open=True)) for k, v in mm.items())
@@ -249,6 +271,9 @@ def parse_scenario(text: str, path: str = "<string>") -> Scenario:
     dl = data.get("disturbance", [])
     if not isinstance(dl, list):
         raise ConfigError(f"{path}: [disturbance]: write it as [[disturbance]] (a list of tables)")
+    if len(dl) > HARNESS_MAX_DISTURBANCES:
+        raise ConfigError(f"{path}: [[disturbance]]: {len(dl)} of them, more than the "
+                          f"{HARNESS_MAX_DISTURBANCES} the harness holds")
     dist = []
     for i, d in enumerate(dl):
         where = f"{path}: [[disturbance]] {i + 1}"
@@ -261,10 +286,11 @@ def parse_scenario(text: str, path: str = "<string>") -> Scenario:
         for k in ("kind", "shape", "amplitude", "time"):
             if k not in d:
                 raise ConfigError(f"{where}.{k}: missing key")
-        if d["kind"] not in DISTURBANCE_KINDS:
-            raise ConfigError(f"{where}.kind: must be one of {', '.join(DISTURBANCE_KINDS)}, got {d['kind']!r}")
-        if d["shape"] not in DISTURBANCE_SHAPES:
-            raise ConfigError(f"{where}.shape: must be one of {', '.join(DISTURBANCE_SHAPES)}, got {d['shape']!r}")
+        if not isinstance(d["kind"], str) or d["kind"] not in DISTURBANCE_KINDS:
+            raise ConfigError(f"{where}.kind: must be one of {', '.join(DISTURBANCE_KINDS)}, got {shown(d['kind'])}")
+        if not isinstance(d["shape"], str) or d["shape"] not in DISTURBANCE_SHAPES:
+            raise ConfigError(f"{where}.shape: must be one of {', '.join(DISTURBANCE_SHAPES)}, "
+                              f"got {shown(d['shape'])}")
         bound = 10.0 if d["kind"] == "voltage" else 100.0
         amp = _num(f"{where}.amplitude", d["amplitude"], -bound, bound)
         t0 = _num(f"{where}.time", d["time"], 0.0, 1e5)
@@ -276,6 +302,32 @@ def parse_scenario(text: str, path: str = "<string>") -> Scenario:
     return Scenario(**kw, path=path, sha256=hashlib.sha256(text.encode()).hexdigest())
 
 
+def check_scenario(scenario: Scenario, cfg, duration=None) -> None:
+    """Refuse a scenario that ``cfg``'s runs cannot simulate meaningfully: its simulated plant
+    (the config's values times the mismatch, plus the viscous terms and the slope of the
+    Coulomb friction) must pass the config's own plausibility check
+    (:func:`lfjc.core.config.check_simulated_plant`: the bounds of ``[plant]``, Nyquist, RK4);
+    and, with the run's ``duration`` (s) given, every disturbance must start within the run
+    (one starting at or after its end is never applied). :class:`ConfigError`, one line."""
+    from lfjc.core.config import PlantParams, check_simulated_plant
+    from lfjc.model import PARAM_NAMES
+
+    where = scenario.path or scenario.name
+    theta = scenario.plant_theta(cfg)
+    plant = PlantParams(**{n: float(v) for n, v in zip(PARAM_NAMES, theta)})
+    changed = [n for n, f in scenario.mismatch if f != 1.0]
+    what = ("as the scenario simulates it (" + ", ".join(f"[mismatch].{n}" for n in changed) +
+            (", viscous friction" if scenario.viscous_c or scenario.viscous_jc else "") + ")")
+    check_simulated_plant(plant, cfg.sampling, where, what, (scenario.coulomb_c, scenario.coulomb_jc),
+                          scenario.coulomb_velocity)
+    if duration is None:
+        return
+    for i, d in enumerate(scenario.disturbances):
+        if d.time >= duration:
+            raise ConfigError(f"{where}: [[disturbance]] {i + 1}.time = {d.time!r} s: at or after the end of "
+                              f"the {duration:g} s run (it would never be applied)")
+
+
 def load_scenario(path) -> Scenario:
     """Read and validate a scenario file (a bare name is looked up in ``configs/scenarios/``)."""
     p = Path(path)
@@ -285,5 +337,5 @@ def load_scenario(path) -> Scenario:
     return parse_scenario(read_config_text(p, "scenario file"), str(p))
 
 
-__all__ = ["Scenario", "Disturbance", "load_scenario", "parse_scenario", "SCENARIO_DIR",
+__all__ = ["Scenario", "Disturbance", "load_scenario", "parse_scenario", "check_scenario", "SCENARIO_DIR",
            "DISTURBANCE_KINDS"]

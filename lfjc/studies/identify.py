@@ -39,6 +39,15 @@ FIT_PARAMS = ("K_s", "m_jc", "B_eq", "B_eqjc")
 FRICTION_PARAMS = ("coulomb_c", "coulomb_jc")
 FRICTION_SCALE = 0.1  # N: decision variable 1 = 0.1 N of Coulomb friction
 MIN_SAMPLES = 200
+# Only the positions are fitted: a log in which both carts stay within a few encoder counts
+# (IP02: 2.3e-5 m per count) holds nothing to identify, whatever the voltage (none applied,
+# or a cart held). IPOPT "succeeds" on an all-zero log at the config's values with an
+# uncertainty that is not finite; such a log is refused before the fit.
+MIN_MOTION_PTP = 1e-4    # m peak to peak, about 4 encoder counts
+# ... and a log of this plant stays within these (the IP02's track is 0.814 m long; no amplifier
+# of the rig gives 100 V): larger values are another unit or another machine.
+MAX_POSITION = 10.0      # m
+MAX_VOLTAGE = 100.0      # V
 
 
 @dataclass
@@ -95,6 +104,18 @@ def read_log(path, columns=None) -> Log:
     if not np.all(np.isfinite(pos)):
         k = int(np.flatnonzero(~np.all(np.isfinite(pos), axis=1))[0])
         raise LogError(f"{path}: line {k + 2}: non-finite position in {names[0]} or {names[1]}")
+    big = [(nm, a, lim) for nm, a, lim in ((names[0], pos[:, 0], MAX_POSITION), (names[1], pos[:, 1], MAX_POSITION),
+                                           ("u", cols["u"], MAX_VOLTAGE)) if np.max(np.abs(a)) > lim]
+    if big:
+        nm, a, lim = big[0]
+        k = int(np.flatnonzero(np.abs(a) > lim)[0])
+        raise LogError(f"{path}: line {k + 2}: {nm} = {float(a[k]):.6g} is beyond {lim:g} "
+                       f"{'V' if nm == 'u' else 'm'}: not a log of the cart (wrong --columns scale?)")
+    motion = float(np.max(np.ptp(pos, axis=0)))
+    if motion < MIN_MOTION_PTP:
+        raise LogError(f"{path}: no excitation to identify from: the carts move by {motion:.3g} m peak to "
+                       f"peak, less than {MIN_MOTION_PTP:g} m (the voltage varies by "
+                       f"{float(np.ptp(cols['u'])):.3g} V)")
     return Log(path, t, pos, cols["u"], T_s, names)
 
 
@@ -196,7 +217,7 @@ def identify(cfg, log: Log, friction: bool = False, interval: int = 50, max_iter
     nlp = {"x": w, "f": 0.5 * ca.sumsqr(res), "g": g}
     opts = {"ipopt.max_iter": max_iter, "ipopt.tol": 1e-10, "ipopt.acceptable_tol": 1e-8,
             "ipopt.print_level": 5 if verbose else 0, "print_time": verbose,
-            "ipopt.sb": "yes"}
+            "ipopt.sb": "yes", "show_eval_warnings": verbose}
     solver = ca.nlpsol("identify", "ipopt", nlp, opts)
 
     # Initial nodes: measured positions and their smoothed finite-difference velocities.
@@ -220,9 +241,14 @@ def identify(cfg, log: Log, friction: bool = False, interval: int = 50, max_iter
     J = _to_scipy(J) * sig
     G = _to_scipy(G)
     n_res, n_free = r_val.size, nq + 4
-    s2 = float(r_val @ r_val) / max(n_res - n_free, 1)
-    std_q = _constrained_std(J, G, nq, s2)
+    with np.errstate(all="ignore"):  # a fit gone astray shows as a non-finite uncertainty, refused below
+        s2 = float(r_val @ r_val) / max(n_res - n_free, 1)
+        std_q = _constrained_std(J, G, nq, s2) if math.isfinite(s2) else np.full(nq, np.nan)
     std = std_q * scale
+    bad = [n for n, v in zip(names, std) if not math.isfinite(float(v))]
+    if bad:
+        raise ValueError(f"{log.path}: the log does not determine {', '.join(bad)} (uncertainty not finite: "
+                         f"too little excitation, or a parameter without effect on the positions); nothing written")
 
     r_nodes_v = r_val[:2 * (K + 1)].reshape(K + 1, 2)
     r_inner_v = r_val[2 * (K + 1):].reshape(-1, 2)
