@@ -63,6 +63,16 @@ def _limit_count(name):
     return conv
 
 
+MAX_SEED = 2**64 - 1  # numpy's generators take any integer >= 0; 64 bits is plenty
+
+
+def _seed(text):
+    """A random seed: a whole number from 0 to ``MAX_SEED`` (numpy refuses negative seeds)."""
+    if not (text.isascii() and text.isdigit()) or len(text) > 20 or int(text) > MAX_SEED:
+        raise argparse.ArgumentTypeError(f"--seed must be a whole number from 0 to 2**64 - 1, got {text!r}")
+    return int(text)
+
+
 def _duration(text):
     v = _positive_float("--duration")(text)
     if v > MAX_DURATION_S:
@@ -207,6 +217,19 @@ def _probe_writable(d, option, path) -> None:
     os.unlink(tmp)
 
 
+def _examine(p, option, text) -> None:
+    """Refuse a path that cannot be examined: a symbolic link loop, a dangling link, a name
+    too long (what ``Path.exists`` would report as a traceback or silently as missing)."""
+    import os
+    try:
+        os.stat(p)
+    except FileNotFoundError:
+        if os.path.islink(p):
+            raise UsageError(f"{option} {text!r}: a dangling symbolic link (to {os.readlink(p)!r})") from None
+    except OSError as exc:
+        raise UsageError(f"{option} {text!r}: {exc.strerror or exc}") from None
+
+
 def _check_out_path(path, option="--out", suffixes=None):
     """An output file: not empty, the right suffix, not a directory or other non-file, in an
     existing writable directory. Nothing is created."""
@@ -215,6 +238,7 @@ def _check_out_path(path, option="--out", suffixes=None):
     if not text.strip():
         raise UsageError(f"{option}: empty path")
     p = Path(text)
+    _examine(p, option, text)
     if text.endswith(("/", "\\")) or p.name in ("", ".", ".."):
         raise UsageError(f"{option} {text!r}: a directory, expected a file name")
     if p.is_dir():
@@ -236,12 +260,19 @@ def _check_out_path(path, option="--out", suffixes=None):
 POSITION_LIMIT_EXIT = 10  # the harness's exit code for its position_limit stop
 
 
-def _scenario_arg(path):
-    """The scenario of a ``--scenario`` / ``--plant-scenario`` option (None if not given)."""
+def _scenario_arg(path, args=None, runs=False):
+    """The scenario of a ``--scenario`` / ``--plant-scenario`` option (None if not given);
+    with ``args``, checked against their config (lfjc.sim.scenario.check_scenario), and with
+    ``runs`` its disturbances against the run's ``--duration`` (else the config's)."""
     if path is None:
         return None
-    from lfjc.sim.scenario import load_scenario
-    return load_scenario(path)
+    from lfjc.sim.scenario import check_scenario, load_scenario
+    scenario = load_scenario(path)
+    if args is not None:
+        cfg = _load(args)
+        duration = (getattr(args, "duration", None) or cfg.reference.duration) if runs else None
+        check_scenario(scenario, cfg, duration)
+    return scenario
 
 
 def _check_out_dir(path, option="--out", parents=False):
@@ -253,6 +284,7 @@ def _check_out_dir(path, option="--out", parents=False):
     if not text.strip():
         raise UsageError(f"{option}: empty path")
     p = Path(text)
+    _examine(p, option, text)
     if p.exists():
         if not p.is_dir():
             raise UsageError(f"{option} {text!r} exists and is not a directory")
@@ -270,6 +302,60 @@ def _check_out_dir(path, option="--out", parents=False):
     return p
 
 
+def _check_log_path(path, option="--log", suffixes=LOG):
+    """A run log to write and its sidecar ``LOG.json``: both checked before any work."""
+    log = _check_out_path(path, option, suffixes)
+    _check_out_path(log.with_name(log.name + ".json"), f"{option} (sidecar)")
+    return log
+
+
+def _same_file(a, b) -> bool:
+    import os
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        from pathlib import Path
+        return Path(a).absolute().resolve() == Path(b).absolute().resolve()
+
+
+def _no_overlap(inputs: dict, outputs: dict) -> None:
+    """No output is also an input, and no two outputs are one file: ``{option: path}`` each
+    (``None`` paths skipped). An output that names an input would replace what is being read."""
+    ins = [(o, p) for o, p in inputs.items() if p is not None]
+    outs = [(o, p) for o, p in outputs.items() if p is not None]
+    for i, (oo, po) in enumerate(outs):
+        for oi, pi in ins:
+            if _same_file(po, pi):
+                raise UsageError(f"{oo} {str(po)!r} is also the input {oi}: write the output elsewhere")
+        for oo2, po2 in outs[i + 1:]:
+            if _same_file(po, po2):
+                raise UsageError(f"{oo} and {oo2} name the same file {str(po)!r}")
+
+
+# Options that name files a command reads (an output must not be one of them).
+_INPUT_OPTIONS = (("config", "--config"), ("scenario", "--scenario"), ("plant_scenario", "--plant-scenario"),
+                  ("gains", "--gains"), ("calibration", "--calibration"), ("twin", "--twin"),
+                  ("overlay", "--overlay"), ("validate", "--validate"), ("harness", "--harness"))
+
+
+def _inputs_of(args, **more) -> dict:
+    """``{option: path}`` of the input files ``args`` name (and ``more``, e.g. a positional log)."""
+    out = {}
+    for dest, opt in _INPUT_OPTIONS:
+        v = getattr(args, dest, None)
+        if isinstance(v, (list, tuple)):
+            for i, x in enumerate(v):
+                out[f"{opt}#{i + 1}"] = x
+        elif isinstance(v, str) and v != "none":
+            out[opt] = v
+    sc = getattr(args, "scenario_or_reference", None)
+    for i, x in enumerate(sc or []):
+        if x not in ("square", "sine", "both"):
+            out[f"--scenario#{i + 1}"] = x
+    out.update(more)
+    return out
+
+
 def _check_in_file(path, option):
     """An input file given by path: it must be a regular file (a FIFO would block)."""
     from lfjc.io.logs import open_regular
@@ -282,12 +368,13 @@ def cmd_simulate(args) -> int:
     from lfjc.sim.simulate import ClosedLoop
 
     cfg = _load(args)
-    scenario = _scenario_arg(args.scenario)
+    scenario = _scenario_arg(args.scenario, args, runs=True)
     if scenario is not None and args.sensor is not None:
         raise UsageError("--sensor and --scenario both given: the scenario names its sensor path ([sensor].path)")
     _required(args, "log", "--log")
-    out = _check_out_path(args.log, "--log", LOG)
+    out = _check_log_path(args.log)
     plot = _check_out_path(args.plot, "--plot", FIGURE) if args.plot is not None else None
+    _no_overlap(_inputs_of(args), {"--log": out, "--log (sidecar)": f"{out}.json", "--plot": plot})
     law = build_controller(args.controller, cfg)
     if scenario is None:
         sensor = args.sensor or "ideal"
@@ -343,6 +430,64 @@ def _manifest_casadi_version(tree_dir):
         return None
 
 
+def _owned_tree(out, kind: str, config=None) -> list[str]:
+    """Check ``--out DIR`` of ``lfjc codegen`` (``kind`` "codegen") or ``lfjc export``
+    ("export") before anything is generated; return the entries of DIR that the command did
+    not write, to be carried over unchanged.
+
+    DIR may be missing, empty, or a tree the command wrote before, recognised by its record
+    (``manifest.json`` of ``lfjc codegen``, ``index.json`` of ``lfjc export``), which lists the
+    files it owns: only those are replaced. Anything else is refused, as are a DIR that holds
+    the working directory or the ``--config`` file, and a new file that would replace one the
+    command did not write."""
+    import os
+    from pathlib import Path
+
+    from lfjc.codegen.tree import foreign_entries
+    d = Path(out)
+    text = str(out)
+    _examine(d, "--out", text)
+    if not d.exists():
+        return []
+    if not d.is_dir():
+        raise UsageError(f"--out {text!r} exists and is not a directory")
+    here = Path.cwd().resolve()
+    full = d.resolve()
+    if here == full or full in here.parents:
+        raise UsageError(f"--out {text!r}: the working directory is inside it, and the tree is replaced as a "
+                         f"whole: run from outside it")
+    if config is not None and full in Path(config).resolve().parents:
+        raise UsageError(f"--out {text!r}: the --config file {str(config)!r} is inside it: keep the config elsewhere")
+    if not any(d.iterdir()):
+        return []
+    record = "manifest.json" if kind == "codegen" else "index.json"
+    try:
+        meta = json.loads((d / record).read_text(encoding="utf-8"))
+        if kind == "codegen":
+            if meta.get("generator") != "lfjc codegen":
+                raise ValueError
+            owned = set(meta["files"])
+        else:
+            owned = {f["file"] for f in meta["functions"]}
+        if not all(isinstance(f, str) for f in owned):
+            raise ValueError
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        raise UsageError(f"--out {text!r} is not empty and is not a tree 'lfjc {kind}' wrote (no valid {record}): "
+                         f"give a new or empty directory") from None
+    owned.add(record)
+    # Directories that hold owned files are the command's too (single/ of generated_c).
+    owned |= {str(Path(f).parent.as_posix()) for f in owned if "/" in f}
+    return foreign_entries(d, owned)
+
+
+def _refuse_replacing(files, keep, out) -> None:
+    """A file about to be written must not be one of the entries the command does not own."""
+    clash = sorted(set(files) & set(keep))
+    if clash:
+        raise UsageError(f"--out {str(out)!r}: {clash[0]} would be replaced, and it was not written by lfjc "
+                         f"(not in the tree's record): move it away first")
+
+
 def cmd_codegen(args) -> int:
     from pathlib import Path
 
@@ -357,10 +502,14 @@ def cmd_codegen(args) -> int:
         raise UsageError("no lfjc project here (lfjc.toml, or configs/ and generated_c/, in this directory "
                          "or a parent): pass --out DIR, or run 'lfjc init DIR' and codegen there")
     _not_into_package(out)
+    keep = []
     if not args.check:
-        _check_out_dir(out)
-    elif out.exists() and not out.is_dir():
-        raise UsageError(f"--out {str(out)!r} is not a directory")
+        keep = _owned_tree(out, "codegen", args.config)
+        out = _check_out_dir(out)
+    else:
+        _examine(out, "--out", str(out))
+        if out.exists() and not out.is_dir():
+            raise UsageError(f"--out {str(out)!r} is not a directory")
     files = generate(cfg, args.controllers)
     if args.check:
         on_disk = _manifest_casadi_version(out)
@@ -378,9 +527,11 @@ def cmd_codegen(args) -> int:
             return 1
         print(f"lfjc codegen --check: {out} is up to date ({len(files)} files)")
         return 0
-    write_tree(files, out)
+    _refuse_replacing(files, keep, out)
+    write_tree(files, out, keep=keep)
     print(f"lfjc codegen: wrote {len(files)} files to {out} "
-          f"(controllers {','.join(args.controllers)}, config sha256 {cfg.sha256[:12]})")
+          f"(controllers {','.join(args.controllers)}, config sha256 {cfg.sha256[:12]})"
+          + (f"; kept {len(keep)} entries it did not write" if keep else ""))
     return 0
 
 
@@ -393,9 +544,11 @@ def cmd_export(args) -> int:
     cfg = _load(args)
     out = Path(args.out)
     _not_into_package(out)
+    keep = _owned_tree(out, "export", args.config)
     _check_out_dir(out)
     files = export_tree(cfg, args.controllers)
-    write_tree(files, out)
+    _refuse_replacing(files, keep, out)
+    write_tree(files, out, keep=keep)
     print(f"lfjc export: wrote {len(files) - 1} CasADi Functions and index.json to {out}")
     return 0
 
@@ -466,6 +619,7 @@ def cmd_analyze(args) -> int:
     from lfjc.io.logs import load_log, log_metrics
 
     plot = _check_out_path(args.plot, "--plot", FIGURE) if args.plot is not None else None
+    _no_overlap({"log": args.log}, {"--plot": plot})
     cols = load_log(args.log, args.columns)
     m = log_metrics(cols, path=args.log)
     if plot:
@@ -505,7 +659,7 @@ def cmd_run(args) -> int:
     if cfg.sha256 != _generated_config_sha256():
         raise UsageError(f"generated_c/ was not generated from {cfg.path}: run 'lfjc codegen --config "
                          f"{cfg.path}' and 'lfjc build' first")
-    scenario = _scenario_arg(getattr(args, "scenario", None))
+    scenario = _scenario_arg(getattr(args, "scenario", None), args, runs=True)
     sensor = args.sensor or "rig"
     if scenario is not None:
         if args.daq != "sim":
@@ -516,8 +670,17 @@ def cmd_run(args) -> int:
             raise UsageError(f"--scenario {scenario.path}: the virtual cart's rig path always has encoder "
                              f"counts and the DAC step: set [sensor].quantization = true")
         sensor = scenario.sensor
-    log = _check_out_path(args.log, "--log", LOG)
-    _check_out_path(log.with_name(log.name + ".json"), "--log (sidecar)")
+        why = harness.scenario_harness_problem(scenario, cfg)
+        if why:
+            raise UsageError(why)
+    if args.fault:
+        if args.daq != "sim":
+            raise UsageError("--fault: only the virtual cart (--daq sim) injects faults")
+        why = harness.fault_problem(args.fault, int(round(args.duration / cfg.sampling.T_s)), sensor)
+        if why:
+            raise UsageError(why)
+    log = _check_log_path(args.log)
+    _no_overlap(_inputs_of(args), {"--log": log, "--log (sidecar)": f"{log}.json"})
     if log.suffix.lower() == ".mat":
         return _run_to_mat(args, log)
     fw = ["--daq", args.daq, "--controller", args.controller, "--reference", args.reference,
@@ -565,7 +728,7 @@ def _run_with_files(args, cfg, scenario, fw) -> int:
         law, structure = build_controller(args.controller, cfg), harness.structure_sha256(args.controller)
 
         def gains_of():
-            return harness.gains_file_text(args.gains, law, structure)[0]
+            return harness.gains_file_text(args.gains, law, structure, cfg)[0]
         try:
             gains_text = gains_of()
         except ValueError as exc:
@@ -606,7 +769,8 @@ def _run_serial(args) -> int:
     if cfg.sha256 != _generated_config_sha256():
         raise UsageError(f"generated_c/ was not generated from {cfg.path}: run 'lfjc codegen --config "
                          f"{cfg.path}' and flash the board again")
-    log = _check_out_path(args.log)
+    log = _check_log_path(args.log, suffixes=None)
+    _no_overlap(_inputs_of(args), {"--log": log, "--log (sidecar)": f"{log}.json"})
     rc = cfg.reference
     freq = rc.frequency if args.frequency is None else args.frequency
     amp = rc.amplitude if args.amplitude is None else args.amplitude
@@ -659,25 +823,59 @@ def cmd_flash(args) -> int:
 
 
 def _run_to_mat(args, log) -> int:
-    """``lfjc run --log X.mat``: the harness writes its CSV to a temporary name beside
-    ``X.mat``; the columns are then written to ``X.mat`` and the sidecar renamed."""
+    """``lfjc run --log X.mat``: the harness writes its CSV into a private temporary directory
+    beside ``X.mat`` (``mkdtemp``: mode 0700, a random name); the columns are then written to
+    ``X.mat`` (atomically) and the sidecar moved beside it. A finished run is never lost: if
+    the conversion fails or a stop signal comes during it, the CSV and its sidecar are kept as
+    ``X.mat.csv`` and ``X.mat.csv.json`` (when those names are free) and the line says so."""
     import argparse as _ap
     import os
+    import shutil
+    import tempfile
+    from pathlib import Path
 
+    from lfjc.hardware.harness import Stopped
     from lfjc.io.logs import read_log, write_mat
-    tmp = log.with_name(f".{log.stem}.{os.getpid()}.run.csv")
-    side = tmp.with_name(tmp.name + ".json")
+    d = Path(tempfile.mkdtemp(prefix=f".{log.name}.", suffix=".run", dir=log.parent if str(log.parent) else "."))
+    tmp = d / "run.csv"
+    side = d / "run.csv.json"
     try:
         rc = cmd_run(_ap.Namespace(**{**vars(args), "log": str(tmp)}))
         if tmp.exists():
-            meta = json.loads(side.read_text()) if side.exists() else None
-            write_mat(read_log(tmp), log, meta)
-            if side.exists():
-                side.replace(log.with_name(log.name + ".json"))
+            try:
+                meta = json.loads(side.read_text()) if side.exists() else None
+                write_mat(read_log(tmp), log, meta)
+                if side.exists():
+                    side.replace(log.with_name(log.name + ".json"))
+            except BaseException as exc:
+                kept = _keep_finished_run(tmp, side, log)
+                if isinstance(exc, Stopped) and kept:
+                    exc.kept = kept
+                elif kept:
+                    print(f"lfjc: {kept}", file=sys.stderr)
+                raise
         return rc
     finally:
-        tmp.unlink(missing_ok=True)
-        side.unlink(missing_ok=True)
+        shutil.rmtree(d, ignore_errors=True)
+
+
+def _keep_finished_run(tmp, side, log) -> str | None:
+    """Move a finished run's CSV (and sidecar) to ``LOG.csv`` (``LOG.csv.json``) without
+    replacing anything (a hard link, then the temporary name removed); say where it is."""
+    import os
+    dest = log.with_name(log.name + ".csv")
+    try:
+        os.link(tmp, dest)
+    except OSError:
+        return None
+    try:
+        if side.exists():
+            os.link(side, dest.with_name(dest.name + ".json"))
+    except OSError:
+        pass
+    return f"the finished run is kept as {dest} (its .mat was not written)"
+
+
 RIG_OUT_NAMES = {"check": "rig_check.json", "home": "rig_calibration.json"}
 
 
@@ -726,7 +924,8 @@ def cmd_pil(args) -> int:
     from lfjc.sim.metrics import compute_metrics
 
     cfg = _load(args)
-    log = _check_out_path(args.log, "--log", LOG)
+    log = _check_log_path(args.log)
+    _no_overlap(_inputs_of(args), {"--log": log, "--log (sidecar)": f"{log}.json"})
     why = pil.missing_tools()
     if why:
         raise UsageError(why)
@@ -787,6 +986,7 @@ def cmd_identify(args) -> int:
     _required(args, "save_config", "--save-config")
     out = _check_out_path(args.save_config, "--save-config", TOML)
     plot = _check_out_path(args.plot, "--plot", FIGURE) if args.plot is not None else None
+    _no_overlap(_inputs_of(args, log=args.log), {"--save-config": out, "--plot": plot})
     log = read_log(args.log, args.columns)
     check_period(log.path, log.T_s, cfg)
     validate = None
@@ -840,7 +1040,7 @@ def cmd_identify(args) -> int:
 def cmd_montecarlo(args) -> int:
     from lfjc.studies.montecarlo import run_montecarlo, summary_table, write_outputs
 
-    scenario = _scenario_arg(args.scenario)
+    scenario = _scenario_arg(args.scenario, args, runs=True)
     if scenario is not None and args.twin != "none":
         raise UsageError("--scenario replaces the [twin] options: not with --twin")
     cfg = _twin_config(args)
@@ -857,7 +1057,7 @@ def cmd_montecarlo(args) -> int:
 def cmd_twin_compare(args) -> int:
     from lfjc.studies.twin_compare import run_twin_compare, tables_markdown, write_twin_compare
 
-    scenario = _scenario_arg(args.scenario)
+    scenario = _scenario_arg(args.scenario, args, runs=True)
     if scenario is not None and (args.twin is not None or args.ablation):
         raise UsageError("--scenario replaces the [twin] options: not with --twin or --ablation")
     cfg = _load(args) if scenario is not None else _twin_config(args)
@@ -938,6 +1138,7 @@ def cmd_tune(args) -> int:
     cfg = _load(args)
     _required(args, "save_config", "--save-config")
     out = _check_out_path(args.save_config, "--save-config", TOML)
+    _no_overlap(_inputs_of(args), {"--save-config": out})
     scenario_list = args.scenario_or_reference or []  # --scenario is repeatable for --margin-constraints
     if args.margin_constraints:
         return _tune_margin_constraints(args, cfg, out, scenario_list)
@@ -956,7 +1157,7 @@ def cmd_tune(args) -> int:
         else:
             args.plant_scenario = args.scenario_or_reference
     sim_cfg = cfg
-    plant_scenario = _scenario_arg(args.plant_scenario)
+    plant_scenario = _scenario_arg(args.plant_scenario, args)
     if plant_scenario is not None and (args.path != "twin" or args.twin is not None):
         raise UsageError("--scenario FILE (--plant-scenario) needs --sensor twin and replaces --twin")
     if args.twin is not None and args.path != "twin":
@@ -1054,7 +1255,7 @@ def _tune_margin_constraints(args, cfg, out, scenario_files) -> int:
         if f in ("square", "sine", "both"):
             raise UsageError(f"--scenario {f}: with --margin-constraints --scenario is a scenario FILE "
                              "(use --reference for the reference)")
-        scenarios.append(_scenario_arg(f))
+        scenarios.append(_scenario_arg(f, args))
     try:
         r = robust_tune(cfg, args.controller, n=args.robust or 8, seed=args.seed, scenarios=scenarios,
                         reference=args.scenario, w_xc=args.weight_xc, max_iter=args.max_iter,
@@ -1153,7 +1354,8 @@ def cmd_margins(args) -> int:
 
     plot = None
     if args.plot:
-        plot = _check_out_path(args.plot)
+        plot = _check_out_path(args.plot, "--plot")
+        _no_overlap(_inputs_of(args), {"--plot": plot})
         if plot.suffix.lower() not in MARGIN_PLOT_SUFFIXES:
             raise UsageError(f"--plot {args.plot!r}: the file name must end in "
                              f"{', '.join(MARGIN_PLOT_SUFFIXES)}")
@@ -1344,7 +1546,7 @@ def build_parser() -> argparse.ArgumentParser:
                          "--margin-constraints: repeatable, the scenarios the samples run in turn")
     tu.add_argument("--robust", type=int, default=0, metavar="N",
                     help="mean cost over N plants from the +/-20%% box on K_s, m_jc, B_eq, B_eqjc")
-    tu.add_argument("--seed", type=int, default=0, help="seed of the --robust plants (default 0)")
+    tu.add_argument("--seed", type=_seed, default=0, help="seed of the --robust plants (default 0)")
     tu.add_argument("--weight-xc", type=_nonneg_float("--weight-xc"), default=1.0,
                     help="cost weight of ITAE x_c against ITAE x_jc (default 1)")
     tu.add_argument("--bound-factor", type=_positive_float("--bound-factor"), default=10.0,
@@ -1421,7 +1623,7 @@ def build_parser() -> argparse.ArgumentParser:
     mc.add_argument("--runs", type=_count("--runs", 100_000), default=1000, help="sampled plants (default 1000)")
     mc.add_argument("--spread", type=_spread, default=0.2,
                     help="K_s, m_jc, B_eq, B_eqjc each x U[1-s, 1+s] (default 0.2)")
-    mc.add_argument("--seed", type=int, default=0, help="seed of the sampled plants (default 0)")
+    mc.add_argument("--seed", type=_seed, default=0, help="seed of the sampled plants (default 0)")
     mc.add_argument("--reference", choices=KINDS, default="sine")
     mc.add_argument("--duration", type=_duration, help="s (default: config)")
     mc.add_argument("--controllers", type=_controller_list, default=CONTROLLERS,
@@ -1478,30 +1680,53 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+def _project_check(args) -> None:
+    """Refuse to run in a project that another user could have written (lfjc.core.trust):
+    its CMake files would be configured and its binaries run. ``lfjc init`` writes a new one."""
+    from lfjc.core import project
+    if project.UNTRUSTED and getattr(args, "func", None) is not cmd_init:
+        raise UsageError(f"not using the project found here: {project.UNTRUSTED} (run from a directory of "
+                         f"yours, or fix the permissions)")
+
+
 def main(argv=None) -> int:
     from lfjc.core.config import ConfigError
-    from lfjc.hardware.harness import HarnessError, Stopped
+    from lfjc.core.trust import TrustError
+    from lfjc.hardware.harness import HarnessError, Stopped, stop_signals_raise
     from lfjc.io.logs import LogError
 
     _DEPRECATED.clear()
     try:
-        args = build_parser().parse_args(argv)
-        _check_duration(args)
-        if getattr(args, "dpi", None) is not None:
-            from lfjc.io.plots import figure_settings
-            with figure_settings(dpi=args.dpi):
+        # Every stop signal (SIGINT, SIGTERM, SIGHUP, SIGQUIT, SIGUSR2) raises Stopped, so
+        # that each temporary file is removed and a running harness is stopped at 0 V
+        # first (lfjc.hardware.harness) on every way out; `lfjc run` forwards them instead.
+        with stop_signals_raise():
+            args = build_parser().parse_args(argv)
+            _project_check(args)
+            _check_duration(args)
+            if getattr(args, "dpi", None) is not None:
+                from lfjc.io.plots import figure_settings
+                with figure_settings(dpi=args.dpi):
+                    rc = args.func(args)
+            else:
                 rc = args.func(args)
-        else:
-            rc = args.func(args)
         for line in dict.fromkeys(_DEPRECATED):
             print(line, file=sys.stderr)
         return rc
-    except (UsageError, ConfigError, LogError, HarnessError) as exc:
-        print(f"lfjc: error: {exc}", file=sys.stderr)
+    except (UsageError, ConfigError, LogError, HarnessError, TrustError) as exc:
+        from lfjc.core.errors import one_line
+        print(f"lfjc: error: {one_line(exc)}", file=sys.stderr)
         return 2
     except Stopped as exc:
-        print(f"lfjc: {exc}; nothing written", file=sys.stderr)
+        print(f"lfjc: {exc}; {getattr(exc, 'kept', None) or 'nothing written'}", file=sys.stderr)
         return 128 + exc.signum
+    except BrokenPipeError:  # stdout closed by the reader (`lfjc ... | head`): end quietly
+        import os
+        try:
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        except OSError:
+            pass
+        return 141
     except KeyboardInterrupt:
         print("lfjc: interrupted", file=sys.stderr)
         return 130
@@ -1513,7 +1738,11 @@ def console_main() -> int:
     :mod:`lfjc.io.plots` in a notebook chooses no backend."""
     import os
     os.environ.setdefault("MPLBACKEND", "Agg")
-    return main()
+    try:
+        return main()
+    except KeyboardInterrupt:  # Ctrl-C before main's handlers are in place (during imports)
+        print("lfjc: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -119,7 +119,8 @@ def package_dir() -> Path | None:
 def check_writable(path: Path) -> Path:
     """``path``, unless it lies inside the installed package or its packaged data (a wheel's
     ``site-packages/lfjc/...``); then :class:`ProjectError`."""
-    p = Path(path).resolve()
+    import os
+    p = Path(os.path.realpath(path))  # never raises, a symbolic link loop included
     pkg = package_dir()
     if pkg is not None and (p == pkg or pkg in p.parents):
         raise ProjectError(f"{path} is inside the installed package {pkg}: write elsewhere (e.g. "
@@ -227,10 +228,13 @@ def init_project(directory, force: bool = False) -> int:
     ``generated_c/`` and ``firmware_harness/`` (copies of the packaged ones); return the number
     of files written.
 
-    ``directory`` must be missing or empty, unless ``force``: then its project files are
-    replaced (an existing ``README.md`` and ``.gitignore`` are kept) and its other files kept. The project is written to a temporary directory beside
-    it and renamed into place, so a failure leaves nothing behind (with ``force``, each
-    top-level entry is replaced by one rename).
+    ``directory`` must be missing or empty, unless ``force``: then exactly the files ``init``
+    writes are replaced, one rename each (an existing ``README.md`` and ``.gitignore`` are
+    kept), and every other file is left alone, inside ``configs/``, ``generated_c/`` and
+    ``firmware_harness/`` too. Before anything is replaced, every path is checked: a project
+    file whose place holds a directory, or a project directory whose place holds a file or a
+    symbolic link, is refused with nothing changed. The project is written to a temporary
+    directory beside it first, so a failure while writing leaves nothing behind.
     """
     import os
     import shutil
@@ -259,18 +263,24 @@ def init_project(directory, force: bool = False) -> int:
             os.chmod(tmp, 0o777 & ~_umask())
             os.replace(tmp, d)  # onto a missing or empty directory: one rename
             return count
-        for entry in sorted(tmp.iterdir()):
-            target = d / entry.name
-            if entry.name in _KEPT and target.exists():
+        files = sorted(q.relative_to(tmp) for q in tmp.rglob("*") if q.is_file())
+        for rel in files:  # check every place first: nothing is replaced unless all fit
+            for parent in reversed(rel.parents[:-1]):  # the directories, outermost first
+                t = d / parent
+                if t.is_symlink() or (t.exists() and not t.is_dir()):
+                    raise InitError(f"{directory}: {parent.as_posix()} exists and is not a directory "
+                                    f"(a project directory goes there); nothing was changed")
+            t = d / rel
+            if t.is_dir() and not t.is_symlink():
+                raise InitError(f"{directory}: {rel.as_posix()} is a directory (a project file goes there); "
+                                f"nothing was changed")
+        for rel in files:
+            target = d / rel
+            if rel.as_posix() in _KEPT and (target.exists() or target.is_symlink()):
                 count -= 1
                 continue
-            old = None
-            if target.is_dir() and not target.is_symlink():
-                old = target.with_name(f".{target.name}.lfjc-old-{os.getpid()}")
-                os.replace(target, old)
-            os.replace(entry, target)
-            if old is not None:
-                shutil.rmtree(old)
+            target.parent.mkdir(parents=True, exist_ok=True)
+            os.replace(tmp / rel, target)
         return count
     finally:
         shutil.rmtree(tmp, ignore_errors=True)

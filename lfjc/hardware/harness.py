@@ -8,6 +8,7 @@ nothing in Python imports from it. ``lfjc build`` configures and builds it into
 from __future__ import annotations
 
 import hashlib
+import math
 import os
 import shutil
 import signal
@@ -31,8 +32,10 @@ class HarnessError(RuntimeError):
     """The harness could not be built or run; the message is one line."""
 
 
-# The signals that stop a run cleanly, in the harness and in ``lfjc`` around it.
-STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+# The signals that stop a run cleanly, in the harness and in ``lfjc`` around it: every
+# catchable signal whose default action would end the process (SIGPIPE, which Python
+# ignores, is handled by the harness itself: firmware_harness/src/rt.c).
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT, signal.SIGUSR2)
 
 # How long a harness that was sent a stop signal may take to finish. After the signal it
 # ends the current cycle, writes 0 V (the motor is stopped from then on), then drains its
@@ -91,6 +94,8 @@ def stop_signals_raise():
 def build(build_dir: Path = BUILD_DIR, generated_dir: Path = GENERATED_DIR, quiet: bool = True,
           extra_args=()) -> Path:
     """Configure and build the harness; return the path of the ``lfjc_fw`` binary."""
+    import fcntl
+
     cmake = shutil.which("cmake")
     if cmake is None:
         raise HarnessError("cmake not found: install cmake (Debian: apt-get install cmake)")
@@ -99,11 +104,19 @@ def build(build_dir: Path = BUILD_DIR, generated_dir: Path = GENERATED_DIR, quie
     out = subprocess.DEVNULL if quiet else None
     cfg = [cmake, "-S", str(SOURCE_DIR), "-B", str(build_dir), f"-DLFJC_GENERATED_DIR={generated_dir}",
            "-DCMAKE_BUILD_TYPE=Release", *extra_args]
-    for cmd in (cfg, [cmake, "--build", str(build_dir), "-j", str(os.cpu_count() or 1)]):
-        p = subprocess.run(cmd, stdout=out, stderr=subprocess.PIPE, text=True)
-        if p.returncode != 0:
-            last = (p.stderr.strip().splitlines() or ["(no output)"])[-1]
-            raise HarnessError(f"'{' '.join(cmd[:2])} ...' failed: {last}")
+    try:
+        build_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise HarnessError(f"cannot create {build_dir}: {exc.strerror or exc}") from None
+    # One build at a time per build directory: two `lfjc build` at once would configure and
+    # link over each other (and one could find the binary half written). The second waits.
+    with open(build_dir / ".lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        for cmd in (cfg, [cmake, "--build", str(build_dir), "-j", str(os.cpu_count() or 1)]):
+            p = subprocess.run(cmd, stdout=out, stderr=subprocess.PIPE, text=True)
+            if p.returncode != 0:
+                last = (p.stderr.strip().splitlines() or ["(no output)"])[-1]
+                raise HarnessError(f"'{' '.join(cmd[:2])} ...' failed: {last}")
     binary = build_dir / BINARY
     if not binary.exists():
         raise HarnessError(f"build finished but {binary} is missing")
@@ -179,40 +192,180 @@ def structure_sha256(controller: str, generated_dir: Path = GENERATED_DIR) -> st
     return m.group(1)
 
 
-def gains_file_text(path, law, structure: str) -> tuple[str, dict]:
+# A gains file holds at most a few dozen ``NAME = value`` lines (AGDI with the Plestan law:
+# 41 gains, about 1.5 kB). 64 KiB is 40 times that and parses in milliseconds; a larger file
+# is not a gains file (a log, an image given by mistake: a 50 MB one took 7-19 s to parse),
+# and it is refused before it is read, at the start of a run and on a reload (SIGUSR1) alike.
+MAX_GAINS_BYTES = 64 << 10
+
+
+def gains_file_text(path, law, structure: str, cfg=None) -> tuple[str, dict]:
     """The flat gains file of ``lfjc_fw --gains`` (``firmware_harness/src/gains.h``) from a
     gains TOML, and the gains as ``{name: value}``.
 
     The TOML holds ``NAME = value`` for any of the law's gain names (``law.param_names``;
     those left out keep the config's value, the ones built into the law), and optionally
     ``controller = "..."`` and ``structure_sha256 = "..."``, checked against the run's law.
-    Raises ``ValueError`` with one line on anything else."""
-    import math
-    import tomllib
+    It is read like a config (a regular file only, never a FIFO or a device, at most
+    ``MAX_GAINS_BYTES``), and the gains must obey the rules of the config ``cfg`` the law was
+    built from (``None``: the default config): :func:`gains_problem`. Raises ``ValueError``
+    with one line on anything else: at the start of a run and on a reload alike."""
+    from lfjc.core.config import ConfigError, load_config, parse_toml, read_config_text, shown
+    from lfjc.core.errors import one_line
+
     p = Path(path)
+
+    def refuse(msg):
+        return ValueError(one_line(f"--gains: {msg}"))
     try:
-        data = tomllib.loads(p.read_bytes().decode("utf-8"))
-    except FileNotFoundError:
-        raise ValueError(f"--gains: {p}: no such file") from None
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-        raise ValueError(f"--gains: {p}: cannot read: {exc}") from None
+        data = parse_toml(read_config_text(p, "gains file", MAX_GAINS_BYTES), str(p))
+    except ConfigError as exc:
+        raise refuse(exc) from None
     if data.get("controller", law.name) != law.name:
-        raise ValueError(f"--gains: {p}: gains for controller {data['controller']!r}, the run is {law.name}")
+        raise refuse(f"{p}: gains for controller {shown(data['controller'])}, the run is {law.name}")
     if data.get("structure_sha256", structure) != structure:
-        raise ValueError(f"--gains: {p}: gains for another structure of {law.name} (structure_sha256 "
-                         f"{str(data['structure_sha256'])[:12]}..., generated_c/ has {structure[:12]}...)")
+        raise refuse(f"{p}: gains for another structure of {law.name} (structure_sha256 "
+                     f"{str(data['structure_sha256'])[:12]}..., generated_c/ has {structure[:12]}...)")
     values = dict(zip(law.param_names, (float(v) for v in law.p)))
     for k, v in data.items():
         if k in GAINS_RESERVED:
             continue
         if k not in values:
-            raise ValueError(f"--gains: {p}: {k!r} is not a gain of {law.name} ({', '.join(law.param_names)})")
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise ValueError(f"--gains: {p}: {k}: expected a finite number, got {v!r}")
+            raise refuse(f"{p}: {k!r} is not a gain of {law.name} ({', '.join(law.param_names)})")
+        try:
+            ok = not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(float(v))
+        except OverflowError:  # an integer beyond the double range
+            ok = False
+        if not ok:
+            raise refuse(f"{p}: {k}: expected a finite number, got {shown(v)}")
         values[k] = float(v)
+    problem = gains_problem(law, load_config() if cfg is None else cfg, values, str(p))
+    if problem:
+        raise refuse(problem)
     lines = ["lfjc_fw_gains 1", f"controller {law.name}", f"structure_sha256 {structure}"]
     lines += [f"gain {n} {values[n]!r}" for n in law.param_names]
     return "\n".join(lines) + "\n", values
+
+
+# The --fault values the harness takes (firmware_harness/src/cli.c: fault_kinds[],
+# parse_fault, parse_latency_fault; main.c: the step within the run). Checked in Python
+# first, so that a bad one ends as one ``lfjc: error:`` line before anything runs;
+# tests/test_parsers_promises.py keeps this list equal to the C table.
+FAULT_KINDS = ("sensor-nan", "sensor-stuck", "sensor-jump", "read-error", "write-error",
+               "write-error-sticky", "velocity-huge")
+MAX_LATENCY_US = 10_000_000
+
+
+def fault_problem(text: str, n_steps: int, sensor: str) -> str | None:
+    """Why ``--fault text`` would be refused by the harness for a run of ``n_steps`` samples
+    with ``sensor`` (``KIND@STEP`` or ``latency@STEP:US[:EVERY]``), or ``None``."""
+    import re
+
+    def count(t):
+        return int(t) if re.fullmatch(r"[0-9]{1,18}", t) else None
+    if text.startswith("latency@"):
+        parts = text[len("latency@"):].split(":")
+        nums = [count(t) for t in parts]
+        if not 2 <= len(parts) <= 3 or None in nums or not 1 <= nums[1] <= MAX_LATENCY_US or \
+                (len(nums) == 3 and nums[2] < 1):
+            return (f"--fault {text!r}: not latency@STEP:US[:EVERY] (STEP >= 0, 1 <= US <= "
+                    f"{MAX_LATENCY_US:.0e}, EVERY >= 1)")
+        step = nums[0]
+    else:
+        kind, at, step_text = text.partition("@")
+        if not at:
+            return f"--fault {text!r}: not KIND@STEP"
+        if kind not in FAULT_KINDS:
+            return f"--fault {text!r}: unknown kind {kind!r} ({', '.join(FAULT_KINDS)})"
+        step = count(step_text)
+        if step is None:
+            return f"--fault {text!r}: step {step_text!r} is not a sample index >= 0"
+        if kind == "velocity-huge" and sensor != "ideal":
+            return f"--fault {text!r}: velocity-huge needs --sensor ideal (rig velocities come from the filter)"
+    if step >= n_steps:
+        return f"--fault {text!r}: step {step} is past the last sample ({n_steps - 1})"
+    return None
+
+
+def scenario_harness_problem(scenario, cfg) -> str | None:
+    """Why the harness's virtual cart would refuse ``scenario`` (beyond what
+    :func:`lfjc.sim.scenario.parse_scenario` and ``check_scenario`` already hold it to): its
+    reader (firmware_harness/src/scenario.c) needs every plant parameter of the simulated
+    plant > 0, where the config allows a damping of 0. ``None`` if it takes it."""
+    from lfjc.model import PARAM_NAMES
+
+    theta = scenario.plant_theta(cfg)
+    for n, v in zip(PARAM_NAMES, theta):
+        if not v > 0:
+            return (f"--scenario {scenario.path or scenario.name}: [plant].{n} as the scenario simulates it "
+                    f"= {float(v)!r}: the virtual cart needs every plant parameter > 0 "
+                    f"(give [friction].viscous_{'jc' if n == 'B_eqjc' else 'c'} > 0)")
+    return None
+
+
+def gains_problem(law, cfg, values: dict, where: str) -> str | None:
+    """Why the gains ``values`` (``{name: value}``, every gain of ``law``) break the rules the
+    config ``cfg`` sets for them, or ``None``. A gain that is a config key (GDI, AGDI: the
+    ``[two_loop]`` and ``[agdi]`` keys) is checked by the config's own validation, the config
+    with the gains in it (:meth:`lfjc.core.config.Config.replace`: bounds, choices, rules such
+    as ``C_hat0_o <= C_hat_max_o``); the state-feedback gains of LQR and LQI, computed from the
+    Bryson budgets, have no key: they must stabilize the sampled model their design solves the
+    Riccati equation on (the spectral radius of its closed loop below 1), as the computed
+    gains do."""
+    import dataclasses
+
+    from lfjc.core.config import Config, ConfigError
+
+    by_section = {}
+    for name, v in values.items():
+        sec = next((s for s, obj in cfg.sections.items()
+                    if name in {f.name for f in dataclasses.fields(obj)}), None)
+        if sec is not None:
+            by_section.setdefault(sec, {})[name] = v
+    if by_section:
+        new = Config(where, cfg.sha256, cfg.sections)
+        try:
+            for sec, changes in by_section.items():
+                new = new.replace(sec, **changes)
+        except ConfigError as exc:
+            return str(exc)
+        return None
+    return _feedback_gains_problem(law, cfg, values, where)
+
+
+def _feedback_gains_problem(law, cfg, values: dict, where: str) -> str | None:
+    import numpy as np
+
+    from lfjc.derive.lqr import delay_augmented, zoh
+    from lfjc.model import linearize
+
+    K = np.array([values[n] for n in law.param_names], dtype=float)
+    A, B = linearize(cfg)
+    Ad, Bd = zoh(A, B, cfg.sampling.T_s)
+    if law.name == "lqi":
+        from lfjc.derive.lqi import augmented_model
+        delay = int(cfg.lqi.design_delay)
+        Aa, Ba = augmented_model(cfg, delay)
+        K = K[:Aa.shape[0]]
+        model = f"the sampled plant with the integral state{' and one sample of delay' if delay else ''}"
+    elif K.size == 5:
+        Aa, Ba = delay_augmented(Ad, Bd)
+        model = "the sampled plant with one sample of delay ([lqr].design = \"delay\")"
+    elif K.size == 4:
+        Aa, Ba = Ad, Bd
+        model = "the sampled plant"
+    else:
+        return None
+    with np.errstate(all="ignore"):
+        M = Aa - Ba @ K[None, :]
+        rho = float(np.max(np.abs(np.linalg.eigvals(M)))) if np.all(np.isfinite(M)) else math.inf
+    if rho < 1.0:
+        return None
+    base = dict(zip(law.param_names, (float(v) for v in law.p)))
+    changed = [n for n in law.param_names if values[n] != base[n]] or list(law.param_names)
+    given = ", ".join(f"{n} = {values[n]!r}" for n in changed)
+    return (f"{where}: {given}: the {law.name} loop on {model} is unstable with these gains "
+            f"(spectral radius {rho:.4g}, must be below 1)")
 
 
 def manifest_sha256(generated_dir: Path = GENERATED_DIR) -> str:
@@ -221,9 +374,15 @@ def manifest_sha256(generated_dir: Path = GENERATED_DIR) -> str:
 
 
 def binary_path(build_dir: Path = BUILD_DIR) -> Path:
+    """The harness binary, if it exists and no other user could have put it there (it and its
+    directory are the user's and not writable by others: :mod:`lfjc.core.trust`)."""
+    from lfjc.core.trust import untrusted
     b = build_dir / BINARY
     if not b.exists():
         raise HarnessError(f"{b} not found: run 'lfjc build' first")
+    why = untrusted(build_dir, "build directory") or untrusted(b, "harness binary")
+    if why:
+        raise HarnessError(f"{why}: not run (rebuild it with 'lfjc build' in a directory of yours)")
     return b
 
 
@@ -242,12 +401,14 @@ def _log_arg(args: list[str]) -> str | None:
 
 
 def _remove_temporaries(args: list[str], pid: int) -> None:
-    """Remove what a killed harness left: ``<log>.tmp.<pid>`` and ``<log>.json.tmp.<pid>``
-    (the names of ``firmware_harness/src/runlog.c``)."""
+    """Remove what a killed harness left: ``<log>.tmp.<pid>.XXXXXX`` and
+    ``<log>.json.tmp.<pid>.XXXXXX`` (the names of ``firmware_harness/src/runlog.c``)."""
+    import glob
     log = _log_arg(args)
     if log is not None:
-        for name in (f"{log}.tmp.{pid}", f"{log}.json.tmp.{pid}"):
-            Path(name).unlink(missing_ok=True)
+        for prefix in (f"{log}.tmp.{pid}.", f"{log}.json.tmp.{pid}."):
+            for name in glob.glob(glob.escape(prefix) + "?" * 6):  # mkstemp's six random characters
+                Path(name).unlink(missing_ok=True)
 
 
 @contextmanager
@@ -263,8 +424,10 @@ def reload_signal_handler(on_reload, child):
     def handler(signum, frame):
         try:
             on_reload()
-        except ValueError as exc:
-            print(f"lfjc: note: {exc}; the harness keeps its gains", file=sys.stderr)
+        except Exception as exc:  # noqa: BLE001  (a reload never ends the run: any failure is a note)
+            text = str(exc) if isinstance(exc, ValueError) else f"--gains: reload failed: {type(exc).__name__}"
+            print(f"lfjc: note: {text.splitlines()[0] if text else 'reload failed'}; the harness keeps its gains",
+                  file=sys.stderr)
             return
         proc = child()
         if proc is not None and proc.returncode is None:
@@ -274,6 +437,32 @@ def reload_signal_handler(on_reload, child):
         yield
     finally:
         signal.signal(signal.SIGUSR1, old)
+
+
+@contextmanager
+def _stopped_on_the_way_out(child, args, grace_s):
+    """However the block is left by an exception (a failure inside ``lfjc`` itself, an
+    interrupt), the harness ``child()`` is stopped first: SIGTERM, which it answers with 0 V
+    and a complete log, and only if it is still running ``grace_s`` later, SIGKILL. ``lfjc``
+    never ends leaving a harness behind it."""
+    try:
+        yield
+    except BaseException:
+        proc = child()
+        if proc is not None and proc.poll() is None:
+            try:
+                proc.send_signal(signal.SIGTERM)
+                try:
+                    proc.wait(timeout=grace_s)
+                except subprocess.TimeoutExpired:
+                    proc.kill()
+                    proc.wait()
+                    _remove_temporaries(args, proc.pid)
+            except BaseException:  # a second interrupt during the stop: kill, never orphan
+                proc.kill()
+                proc.wait()
+                raise
+        raise
 
 
 def run(args: list[str], build_dir: Path = BUILD_DIR, grace_s: float = STOP_GRACE_S, on_reload=None) -> int:
@@ -297,7 +486,8 @@ def run(args: list[str], build_dir: Path = BUILD_DIR, grace_s: float = STOP_GRAC
         if proc is not None and proc.returncode is None:
             proc.send_signal(signum)
 
-    with stop_signal_handlers(forward), reload_signal_handler(on_reload, lambda: proc):
+    with stop_signal_handlers(forward), reload_signal_handler(on_reload, lambda: proc), \
+            _stopped_on_the_way_out(lambda: proc, args, grace_s):
         proc = subprocess.Popen([str(binary), *args])
         for signum in received:  # came in while the harness was being started
             proc.send_signal(signum)
