@@ -1044,6 +1044,12 @@ def cmd_montecarlo(args) -> int:
     if scenario is not None and args.twin != "none":
         raise UsageError("--scenario replaces the [twin] options: not with --twin")
     cfg = _twin_config(args)
+    from lfjc.studies.montecarlo import available_memory, memory_estimate
+    need, have = memory_estimate(cfg, args.controllers, args.runs, args.duration, args.jobs), available_memory()
+    if have is not None and need > 0.8 * have:
+        raise UsageError(f"--runs {args.runs} over {args.duration or cfg.reference.duration:g} s would hold about "
+                         f"{need / 2**30:.3g} GiB at once, and {have / 2**30:.3g} GiB are available: lower "
+                         f"--duration or --jobs")
     out = _out_dir(args.out)
     res = run_montecarlo(cfg, args.controllers, args.reference, args.runs, args.spread, args.seed,
                          args.duration, args.jobs, progress=not args.quiet, scenario=scenario)
@@ -1720,6 +1726,9 @@ def main(argv=None) -> int:
     except Stopped as exc:
         print(f"lfjc: {exc}; {getattr(exc, 'kept', None) or 'nothing written'}", file=sys.stderr)
         return 128 + exc.signum
+    except MemoryError:  # an estimate before the work (montecarlo) missed: one line, not a traceback
+        print("lfjc: error: out of memory: lower the run's size (--duration, --runs, --jobs)", file=sys.stderr)
+        return 1
     except BrokenPipeError:  # stdout closed by the reader (`lfjc ... | head`): end quietly
         import os
         try:

@@ -288,3 +288,45 @@ def test_a_project_others_can_write_is_not_used(tmp_path):
         assert "writable by all users" in p.stderr and str(shared) in p.stderr
     assert not marker.exists() and not (shared / "build" / "fw" / "CMakeCache.txt").exists()
     assert sorted(q.name for q in sub.iterdir()) == []
+
+
+# --- resources and devices -------------------------------------------------------------------
+
+def test_montecarlo_beyond_memory_is_refused_before_out_exists(tmp_path, capsys):
+    out = tmp_path / "mc"
+    rc, err = _main(["montecarlo", "--out", str(out), "--runs", "100000", "--duration", "3600"], capsys)
+    assert rc == 2 and err.count("\n") == 1 and "GiB" in err, err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("law, duration", [("lqr", 2.0), ("agdi", 8.0)])
+def test_memory_estimate_bounds_what_a_small_run_allocates(cfg, law, duration):
+    """The estimate is an upper bound, and not a loose one: a small run's peak traced
+    allocation stays below it and above a fifth of it."""
+    import tracemalloc
+
+    from lfjc.studies.montecarlo import memory_estimate, run_montecarlo
+    run_montecarlo(cfg, (law,), "sine", 4, duration=0.5, jobs=1, progress=False)  # compiled once
+    tracemalloc.start()
+    run_montecarlo(cfg, (law,), "sine", 4, duration=duration, jobs=1, progress=False)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    est = memory_estimate(cfg, (law,), 4, duration, 1)
+    assert peak <= est < 5 * peak, (peak, est)
+
+
+def test_serial_port_that_is_not_a_tty_is_one_line(tmp_path, capsys):
+    rc, err = _main(["run", "--daq", "serial", "--port", "/dev/null", "--controller", "lqr", "--reference",
+                     "sine", "--duration", "1", "--log", str(tmp_path / "s.csv")], capsys)
+    assert rc == 2 and err.count("\n") == 1 and "not a terminal" in err, err
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.slow
+def test_two_builds_at_once_both_succeed(built_project):
+    """Two `lfjc build` in one project at the same time: the second waits for the first."""
+    procs = [subprocess.Popen([str(LFJC), "build"], cwd=built_project, stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True) for _ in range(2)]
+    results = [(p.wait(timeout=600), p.stderr.read()) for p in procs]
+    assert all(rc == 0 for rc, _ in results), results
+    assert os.access(built_project / "build" / "fw" / "lfjc_fw", os.X_OK)

@@ -187,10 +187,13 @@ class Link:
                 self.fd = s.fileno()
             else:
                 self.fd = os.open(port, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
+                if not os.isatty(self.fd):
+                    raise ValueError("not a terminal (a serial port such as /dev/ttyACM0, or unix:PATH)")
                 self._raw_tty(self.fd)
-        except (OSError, ValueError) as exc:
+        except (OSError, ValueError, termios.error) as exc:
             self.close()
-            raise PortError(f"--port {port}: cannot open: {exc}") from None
+            why = exc.args[-1] if isinstance(exc, termios.error) and exc.args else exc
+            raise PortError(f"--port {port}: cannot open: {why}") from None
 
     @staticmethod
     def _raw_tty(fd):

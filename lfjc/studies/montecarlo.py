@@ -20,6 +20,7 @@ import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -218,6 +219,41 @@ def run_montecarlo(cfg, controllers=("lqr", "gdi", "agdi"), reference: str = "si
         res.runs[name] = ControllerRuns(name, out["ic"], out["ij"], out["px"], out["pu"], out["sat"], fin)
     res.wall_time = time.perf_counter() - t_start
     return res
+
+
+MEMORY_OVERHEAD = 16 * 2**20  # bytes, independent of the run's size (see memory_estimate)
+
+
+def memory_estimate(cfg, controllers, runs: int, duration: float | None = None, jobs: int | None = None,
+                    batch: int = DEFAULT_BATCH) -> int:
+    """Bytes :func:`run_montecarlo` holds at its peak: each of ``jobs`` threads has a batch of
+    logs (``run_batch``: the chunked log and its reshaped copy, ``nlog`` doubles a sample:
+    state, measurement, voltage and the controller's diagnostics) and its noise and
+    disturbance inputs; plus the reference samples and a fixed :data:`MEMORY_OVERHEAD` (the
+    compiled loops' work arrays, the result tables: 3-7 MB traced for one to three laws). An
+    upper estimate, for a check before anything is written."""
+    from lfjc.derive import build_controller
+    jobs = jobs or os.cpu_count() or 1
+    batch = max(1, min(batch, math.ceil(runs / jobs)))
+    duration = cfg.reference.duration if duration is None else duration
+    n = int(round(duration / cfg.sampling.T_s))
+    nlog = 9 + max(len(build_controller(c, cfg).diag_names) for c in controllers)
+    per_sample = 2 * nlog + 2 + 2 + 3  # log twice, noise, noise padded, disturbance
+    return MEMORY_OVERHEAD + 8 * (min(jobs, math.ceil(runs / batch)) * batch * n * per_sample + 7 * n + 6 * runs)
+
+
+def available_memory() -> int | None:
+    """Bytes of memory available to a new allocation (``MemAvailable``), or ``None``."""
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return None
 
 
 # --- outputs -------------------------------------------------------------------------------
