@@ -1,13 +1,19 @@
 # Two commands on a fresh machine:  make demo   and   make test
 # Both bootstrap a local virtual environment (.venv) from nothing first.
+#
+#   make check   the fast tier: every test not marked slow, arm, system or docs (<= 60 s)
+#   make test    the whole suite (what CI runs, .ci/run)
+#   make bench   the simulation-core benchmark (benchmarks/bench_sim.py)
 
 PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
 OUT    ?= out/demo
+PYTEST := $(BIN)/python -m pytest
+FAST   := not slow and not arm and not system and not docs
 
-.PHONY: demo test bench clean venv
+.PHONY: demo test check bench clean venv
 
 venv: $(STAMP)
 
@@ -21,7 +27,10 @@ demo: $(STAMP)
 	$(BIN)/lfjc demo --out $(OUT)
 
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(PYTEST) -q
+
+check: $(STAMP)
+	$(PYTEST) -q -m "$(FAST)"
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_sim.py

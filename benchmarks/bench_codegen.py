@@ -11,6 +11,7 @@
 
     .venv/bin/python benchmarks/bench_codegen.py [--steps 1000000] [--repeat 5] [--json]
     .venv/bin/python benchmarks/bench_codegen.py --single-itae    (the float-vs-double table)
+    .venv/bin/python benchmarks/bench_codegen.py --smoke          (every path once, small sizes)
 """
 
 from __future__ import annotations
@@ -38,6 +39,8 @@ from lfjc.codegen.tree import write_tree
 from lfjc.core.config import DEFAULT_CONFIG, load_config
 from lfjc.derive import CONTROLLERS, build_controller
 from lfjc.sim.simulate import ClosedLoop
+
+from timing import smoke_mode  # benchmarks/timing.py
 
 OPT = "-O2"
 
@@ -153,7 +156,7 @@ def import_time(module: str, repeat: int = 3) -> float:
     return statistics.median(once(f"import {module}") - once("pass") for _ in range(repeat))
 
 
-def single_precision_itae(cfg, work: Path) -> dict:
+def single_precision_itae(cfg, work: Path, duration: float | None = None) -> dict:
     """``{(controller, sensor, reference): (dev x_c, dev x_jc)}``: relative ITAE deviation of
     the single-precision closed loop from the double one (both generated C), 10 s."""
     from lfjc.sim.metrics import itae
@@ -166,7 +169,7 @@ def single_precision_itae(cfg, work: Path) -> dict:
         nd = len(law.diag_names)
         for sensor in ("ideal", "rig"):
             for ref in ("square", "sine"):
-                res = ClosedLoop(cfg, law, sensor).run(ref)
+                res = ClosedLoop(cfg, law, sensor).run(ref, duration)
                 xd = lib_d.loop(name, res.ref, nd, rig=sensor == "rig")[0]
                 xf = lib_f.loop(name, res.ref, nd, rig=sensor == "rig")[0].astype(float)
                 r = res.ref[:, 0]
@@ -177,6 +180,7 @@ def single_precision_itae(cfg, work: Path) -> dict:
 
 
 def main(argv=None) -> int:
+    smoke = smoke_mode()
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=1_000_000, help="C steps per controller (>= 1e6)")
     ap.add_argument("--repeat", type=int, default=5, help="passes of the tuning loop")
@@ -184,6 +188,8 @@ def main(argv=None) -> int:
     ap.add_argument("--single-itae", action="store_true",
                     help="only print the single-vs-double closed-loop ITAE table")
     args = ap.parse_args(argv)
+    if smoke:  # each path once with small sizes: a crash shows, the figures mean nothing
+        args.steps, args.repeat = 20_000, 1
     if find_cc() is None:
         print("bench_codegen: no C compiler", file=sys.stderr)
         return 2
@@ -191,7 +197,7 @@ def main(argv=None) -> int:
     work = Path(tempfile.mkdtemp(prefix="lfjc-bench-codegen-"))
     if args.single_itae:
         try:
-            table = single_precision_itae(cfg, work)
+            table = single_precision_itae(cfg, work, 1.0 if smoke else None)
         finally:
             shutil.rmtree(work, ignore_errors=True)
         print(f"single-precision closed-loop ITAE deviation from double, 10 s, x_c / x_jc "
@@ -206,15 +212,16 @@ def main(argv=None) -> int:
     try:
         write_tree(generate(cfg), work / "gen")
         c = c_step_times(work / "gen", work, args.steps)
-        py = python_call_times(cfg)
+        py = python_call_times(cfg, 2000 if smoke else 20000)
         # Gains never used before, so the object cache cannot hold the edited files.
         base = load_config().two_loop.c1 * (1 + 1e-9 * (time.time_ns() % 1_000_000))
         # Warm the simulator's compiled-chunk cache so the loop times what a user repeats.
-        edit_to_compiled(work, base)
+        if not smoke:
+            edit_to_compiled(work, base)
         loops = [edit_to_compiled(work, base * (1 + 1e-3 * (i + 1))) for i in range(args.repeat)]
         warm = [edit_to_compiled(work, base * (1 + 1e-3 * (i + 1 + args.repeat)), in_process=True)
                 for i in range(args.repeat)]
-        imports = {m: import_time(m) for m in ("lfjc.codegen", "scipy.signal")}
+        imports = {m: import_time(m, 1 if smoke else 3) for m in ("lfjc.codegen", "scipy.signal")}
     finally:
         shutil.rmtree(work, ignore_errors=True)
     med = {k: statistics.median(p[k] for p in loops) for k in loops[0]}

@@ -8,7 +8,11 @@ compiled and on CasADi's virtual machine (medians). With ``--tune`` it also runs
 ``lfjc.studies.tune.tune`` with the default settings (``--scenario both``, optional ``--robust N``)
 and reports wall time, IPOPT status and iterations.
 
-    .venv/bin/python benchmarks/bench_diffsim.py [--repeat 5] [--path ideal|twin] [--tune] [--robust N]
+    .venv/bin/python benchmarks/bench_diffsim.py [--repeat 5] [--path ideal|twin] [--tune] [--robust N] [--smoke]
+
+``--smoke``: LQR only (unless ``--controllers`` is given), one evaluation each of a 0.5 s loop
+(and, with ``--tune``, a tuning run of at most two iterations), so that a crash shows quickly;
+the figures then mean nothing.
 """
 
 from __future__ import annotations
@@ -21,7 +25,7 @@ import time
 import casadi as ca
 import numpy as np
 
-from timing import median_time  # benchmarks/timing.py
+from timing import median_time, smoke_mode  # benchmarks/timing.py
 
 from lfjc.core.config import load_config
 from lfjc.derive import CONTROLLERS, build_controller
@@ -37,14 +41,20 @@ def gradient_function(ds):
 
 
 def main():
+    smoke = smoke_mode()
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--tune", action="store_true", help="also time a tuning run per controller")
     ap.add_argument("--robust", type=int, default=0, help="plants for the tuning runs (default 0)")
-    ap.add_argument("--controllers", default=",".join(CONTROLLERS))
+    ap.add_argument("--controllers", default=None, help=f"default {','.join(CONTROLLERS)} (smoke: lqr)")
     ap.add_argument("--path", choices=("ideal", "twin"), default="ideal",
                     help="differentiable loop (twin: configs/twin_rig.toml, quantization as noise)")
     args = ap.parse_args()
+    duration = 0.5 if smoke else 10.0
+    if smoke:
+        args.repeat = 1
+    if args.controllers is None:
+        args.controllers = "lqr" if smoke else ",".join(CONTROLLERS)
     cfg = load_config()
     if args.path == "twin":
         from lfjc.sim.twin import apply_twin_overlay, default_twin_overlay
@@ -52,17 +62,17 @@ def main():
     os.environ["LFJC_CACHE_DIR"] = tempfile.mkdtemp(prefix="lfjc-bench-diffsim-")
     from lfjc.sim.diffsim import DiffSim, performance_function  # after the cache dir is set
 
-    print(f"10 s closed loop, 1 kHz, 4 RK4 substeps, {args.path} path, square wave; "
+    print(f"{duration:g} s closed loop, 1 kHz, 4 RK4 substeps, {args.path} path, square wave; "
           "gradient of ITAE_xjc + ITAE_xc w.r.t. gains and 13 plant parameters")
     for name in args.controllers.split(","):
         law = build_controller(name, cfg)
         t0 = time.perf_counter()
-        performance_function(cfg, law, 10000, args.path)
+        performance_function(cfg, law, int(round(duration / cfg.sampling.T_s)), args.path)
         t_build = time.perf_counter() - t0
         t0 = time.perf_counter()
-        ds = DiffSim(cfg, law, 10.0, backend="compiled", path=args.path)
+        ds = DiffSim(cfg, law, duration, backend="compiled", path=args.path)
         t_compile = time.perf_counter() - t0 - t_build
-        vm = DiffSim(cfg, law, 10.0, backend="vm", path=args.path)
+        vm = DiffSim(cfg, law, duration, backend="vm", path=args.path)
         refs = ds.refs("square")
         x = np.concatenate([law.p, ds.theta])
         g_c, g_vm = gradient_function(ds), gradient_function(vm)
@@ -82,7 +92,7 @@ def main():
         print(f"tuning runs: scenario both, robust {args.robust}, defaults (bound factor 10, max 200 "
               "iterations, L-BFGS); wall time includes building and compiling")
         for name in args.controllers.split(","):
-            r = tune(cfg, name, "both", robust=args.robust)
+            r = tune(cfg, name, "both", robust=args.robust, **({"max_iter": 2, "duration": duration} if smoke else {}))
             goal = "met" if r.wall_s <= 120 and r.success else ("MISSED (time)" if r.wall_s > 120
                                                                else "MISSED (not converged)")
             print(f"  {name:<4} {r.wall_s:6.1f} s, IPOPT {r.status}, {r.iterations} iterations, "

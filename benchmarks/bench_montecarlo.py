@@ -1,7 +1,7 @@
 """Monte Carlo throughput: N sampled plants x LQR, GDI, AGDI, 10 s runs at 1 kHz on the twin.
 
     .venv/bin/python benchmarks/bench_montecarlo.py [--runs 1000] [--jobs 2] [--reference sine]
-                                                    [--twin configs/twin_rig.toml] [--cold]
+                                                    [--twin configs/twin_rig.toml] [--cold] [--smoke]
 
 Prints the compile time (``--cold``: into an empty cache directory, as on a first run), the
 simulation time of each controller's N runs, and the total. The goal is 1,000 runs
@@ -25,7 +25,11 @@ def main(argv=None) -> int:
     ap.add_argument("--reference", default="sine", choices=("sine", "square"))
     ap.add_argument("--twin", help="[twin] overlay (default: the config's [twin], all off)")
     ap.add_argument("--cold", action="store_true", help="compile into an empty cache directory")
+    from timing import smoke_mode  # benchmarks/timing.py
+    smoke = smoke_mode()
     args = ap.parse_args(argv)
+    if smoke:  # a few plants, one job: a crash shows, the figures mean nothing
+        args.runs, args.jobs = 4, 1
     if args.cold:
         os.environ["LFJC_CACHE_DIR"] = tempfile.mkdtemp(prefix="lfjc-bench-mc-")
 

@@ -4,13 +4,14 @@ budget: the nominal plant and PLANTS plants of the +-20 % box (seed 0), running 
 scenarios configs/scenarios/nominal.toml and configs/tuning/robust_rig_scenario.toml; IPOPT
 with at most 200 iterations and 110 s (the defaults of `lfjc tune --margin-constraints`).
 
-    .venv/bin/python benchmarks/robust_tune.py [PLANTS] [PREFIX]
+    .venv/bin/python benchmarks/robust_tune.py [PLANTS] [PREFIX] [--smoke]
 
 Prints per controller: wall time (set-up, compilation from the cache, IPOPT, final check),
 IPOPT's iterations and status, the worst margins of the result over the samples
 (lfjc.studies.tune.worst_margins: lfjc.studies.margins on each sample's rig loop with one sample of delay),
 and the mean ITAE over the samples of the result against the start (the shipped defaults).
-With PREFIX, writes each tuned config to PREFIX_<controller>.toml.
+With PREFIX, writes each tuned config to PREFIX_<controller>.toml. ``--smoke``: LQR only, on the nominal
+plant and one sample, 1 s runs, at most two IPOPT iterations, so that a crash shows quickly.
 """
 import os
 import sys
@@ -21,7 +22,11 @@ from lfjc.core.config import load_config
 from lfjc.studies.robust_tune import robust_tune
 from lfjc.sim.scenario import load_scenario
 
-plants = int(sys.argv[1]) if len(sys.argv) > 1 else 8
+from timing import smoke_mode  # benchmarks/timing.py
+
+smoke = smoke_mode()
+
+plants = int(sys.argv[1]) if len(sys.argv) > 1 else (1 if smoke else 8)
 prefix = sys.argv[2] if len(sys.argv) > 2 else None
 cfg = load_config("configs/lfjc_default.toml")
 scenarios = [load_scenario(f) for f in ("configs/scenarios/nominal.toml", "configs/tuning/robust_rig_scenario.toml")]
@@ -33,8 +38,9 @@ def fmt(v, spec=".3g"):
 
 
 t_all = time.perf_counter()
-for ctrl in ("lqr", "gdi", "agdi"):
-    r = robust_tune(cfg, ctrl, n=plants, seed=0, scenarios=scenarios, max_iter=200, max_wall_s=110.0)
+for ctrl in ("lqr",) if smoke else ("lqr", "gdi", "agdi"):
+    r = robust_tune(cfg, ctrl, n=plants, seed=0, scenarios=scenarios, max_iter=2 if smoke else 200, max_wall_s=110.0,
+                    duration=1.0 if smoke else None)
     w, w0 = r.worst, r.worst0
     print(f"{ctrl}: {r.wall_s:.1f} s wall (IPOPT {r.settings['nlp_wall_s']:.1f} s), {r.iterations} iterations, "
           f"{r.status}; {r.n_samples} samples; cost J {r.cost0:.4f} -> {r.cost:.4f}; back-off {r.backoff:.3g}; "

@@ -2,12 +2,18 @@
 GDI and AGDI with their loop bandwidths scaled by each factor given.
 
     .venv/bin/python benchmarks/twin_stability.py CONFIG FACTOR [FACTOR ...]
+    .venv/bin/python benchmarks/twin_stability.py --smoke    (the default config, factor 1)
 """
 import sys
 from lfjc.core.config import load_config
 from lfjc.derive import build_controller
 from lfjc.sim.twin import apply_twin_overlay, default_twin_overlay
 from lfjc.sim.diffsim import spectral_radius
+
+from timing import smoke_mode  # benchmarks/timing.py
+
+if smoke_mode() and len(sys.argv) < 3:
+    sys.argv[1:] = ["configs/lfjc_default.toml", "1.0"]
 cfg = load_config(sys.argv[1])
 for ctrl in ("gdi", "agdi"):
     for s in [float(a) for a in sys.argv[2:]]:

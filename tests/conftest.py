@@ -1,13 +1,32 @@
 """Shared fixtures. In CI (``CI=true``) a skipped test fails the run: every part of the
-suite is required there, and ``.ci/run`` installs what each part needs."""
+suite is required there, and ``.ci/run`` installs what each part needs.
+
+Tiers (markers registered in pyproject.toml, ``--strict-markers``): ``slow``, ``arm``,
+``system``, ``docs``; ``make check`` runs the tests with none of them, ``make test`` all.
+
+What is built is built once per session, into temporary directories, by the fixtures below
+(``built_project`` and the ones beside it); no test writes into the checkout, and the
+session fails when ``git status`` of the checkout differs after the run from before it
+(:func:`checkout_state`)."""
 
 from __future__ import annotations
 
 import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 
 from lfjc.core.config import DEFAULT_CONFIG, load_config
+
+CHECKOUT = Path(__file__).resolve().parent.parent
+LFJC = Path(sys.executable).with_name("lfjc")  # the console script of this environment
+
+# Left in the checkout by the tools that run the tests, not by the tests: not compared.
+TOOL_CACHES = (".venv", ".pytest_cache", ".hypothesis", "__pycache__")  # directories
+TOOL_SUFFIXES = (".egg-info",)                                           # pip install -e
 
 
 @pytest.fixture(scope="session")
@@ -20,36 +39,143 @@ def default_text():
     return DEFAULT_CONFIG.read_text()
 
 
+# ---- the checkout is left as it was ---------------------------------------------------------
+def checkout_state(root: Path = CHECKOUT) -> dict[str, tuple] | None:
+    """``{path: (status, size, mtime_ns)}`` of every path ``git status`` names in ``root``,
+    ignored files included one by one (a write into an ignored ``build/`` counts), the tool
+    caches of :data:`TOOL_CACHES` left out; ``None`` outside a git checkout."""
+    if shutil.which("git") is None or not (root / ".git").exists():
+        return None
+    skip = [f":(exclude,glob)**/{d}/**" for d in TOOL_CACHES] + [f":(exclude,glob)**/*{s}/**" for s in TOOL_SUFFIXES]
+    p = subprocess.run(["git", "-C", str(root), "status", "--porcelain=v1", "-z", "--ignored=matching",
+                        "--untracked-files=all", "--", ".", *skip], capture_output=True, text=True)
+    if p.returncode != 0:
+        return None
+    out = {}
+    for entry in filter(None, p.stdout.split("\0")):
+        status, path = entry[:2], entry[3:]
+        if any(part in TOOL_CACHES or part.endswith(TOOL_SUFFIXES) for part in Path(path).parts):
+            continue
+        out[path] = (status, *_stamp(root / path))
+    return out
+
+
+def _stamp(path: Path) -> tuple:
+    """(files, bytes, newest mtime_ns) of a file or of everything under a directory (git names
+    an ignored directory, such as ``build/``, once)."""
+    try:
+        if not path.is_dir() or path.is_symlink():
+            st = path.lstat()
+            return 1, st.st_size, st.st_mtime_ns
+        n = size = newest = 0
+        for dirpath, dirnames, filenames in os.walk(path):
+            for name in dirnames + filenames:
+                st = os.lstat(os.path.join(dirpath, name))
+                n, size, newest = n + 1, size + st.st_size, max(newest, st.st_mtime_ns)
+        return n, size, newest
+    except OSError:
+        return None, None, None
+
+
+def _is_controller(config) -> bool:
+    return not hasattr(config, "workerinput")  # pytest-xdist workers have it
+
+
+def pytest_sessionstart(session):
+    if _is_controller(session.config):
+        session.config._lfjc_checkout_before = checkout_state()
+
+
 def pytest_terminal_summary(terminalreporter, exitstatus, config):
     skipped = terminalreporter.stats.get("skipped", [])
     if os.environ.get("CI") == "true" and skipped:
         terminalreporter.write_line(
             f"CI: {len(skipped)} test(s) skipped; in CI every part of the suite must run", red=True)
+    changed = getattr(config, "_lfjc_checkout_changed", None)
+    if changed:
+        terminalreporter.write_line(f"the run wrote into the checkout {CHECKOUT} ({len(changed)} paths): "
+                                    + ", ".join(changed[:20]) + (" ..." if len(changed) > 20 else ""), red=True)
 
 
 def pytest_sessionfinish(session, exitstatus):
     tr = session.config.pluginmanager.get_plugin("terminalreporter")
     if os.environ.get("CI") == "true" and tr is not None and tr.stats.get("skipped"):
         session.exitstatus = 1
+    before = getattr(session.config, "_lfjc_checkout_before", None)
+    if before is not None:
+        after = checkout_state() or {}
+        changed = sorted(k for k in before.keys() | after.keys() if before.get(k) != after.get(k))
+        if changed:
+            session.config._lfjc_checkout_changed = changed
+            session.exitstatus = 1
+
+
+# ---- built once per session, in temporary directories --------------------------------------
+def _need(*tools):
+    missing = [t for t in tools if shutil.which(t) is None]
+    if missing:
+        pytest.skip(f"needs {', '.join(missing)}")
+
+
+def _lfjc(*args, cwd=None, timeout=900):
+    p = subprocess.run([str(LFJC), *args], cwd=cwd, capture_output=True, text=True, timeout=timeout)
+    assert p.returncode == 0, f"lfjc {' '.join(args)}: {p.stderr}"
+    return p
 
 
 @pytest.fixture(scope="session")
-def built_project(tmp_path_factory):
+def project_root(tmp_path_factory):
+    """A project written by ``lfjc init`` in a temporary directory, nothing built yet; the
+    fixtures below build into its ``build/`` (where ``lfjc build``, ``lfjc pil`` and
+    ``lfjc flash`` run in it would build)."""
+    root = tmp_path_factory.mktemp("project") / "proj"
+    _lfjc("init", str(root))
+    return root
+
+
+@pytest.fixture(scope="session")
+def built_project(project_root):
     """A project written by ``lfjc init`` in a temporary directory with its harness built
     (``build/fw/lfjc_fw``) once per session: tests that run ``lfjc run`` as a user would run
     it there (``cwd=built_project``) and never write into the checkout."""
-    import shutil
-    import subprocess
-    import sys
-    from pathlib import Path
+    _need("cmake", "gcc")
+    if not (project_root / "build" / "fw" / "lfjc_fw").is_file():
+        _lfjc("build", cwd=project_root)
+    assert (project_root / "build" / "fw" / "lfjc_fw").is_file()
+    return project_root
 
-    if shutil.which("cmake") is None or shutil.which("gcc") is None:
-        pytest.skip("the harness needs cmake and gcc")
-    lfjc = Path(sys.executable).with_name("lfjc")
-    root = tmp_path_factory.mktemp("project") / "proj"
-    for cmd in ([str(lfjc), "init", str(root)], [str(lfjc), "build"]):
-        p = subprocess.run(cmd, cwd=root if cmd[-1] == "build" else None, capture_output=True, text=True,
-                           timeout=900)
-        assert p.returncode == 0, f"{' '.join(cmd)}: {p.stderr}"
-    assert (root / "build" / "fw" / "lfjc_fw").is_file()
-    return root
+
+@pytest.fixture(scope="session")
+def harness_build_dir(built_project):
+    """The harness's CMake build directory (``lfjc build``: every target, the C unit tests
+    and the HIL test double included), built from the project's copy of ``generated_c/``
+    (the checkout's, byte for byte)."""
+    return built_project / "build" / "fw"
+
+
+@pytest.fixture(scope="session")
+def harness_binary(harness_build_dir):
+    """``lfjc_fw`` of :func:`harness_build_dir`."""
+    return harness_build_dir / "lfjc_fw"
+
+
+@pytest.fixture(scope="session")
+def stm32_images(project_root):
+    """Every STM32F4 image (``lfjc.hardware.board.build_images``) in the project's
+    ``build/stm32f4``; returns that directory."""
+    from lfjc.hardware import board
+    why = board.missing_tools(board.TOOLS)
+    if why:
+        pytest.skip(why)
+    return board.build_images(project_root / "build" / "stm32f4", project_root / "generated_c")
+
+
+@pytest.fixture(scope="session")
+def pil_images(project_root):
+    """The six PIL images (``lfjc.studies.pil.build_images``) in the project's ``build/mcu``,
+    where ``lfjc pil`` run in the project finds them up to date; returns that directory."""
+    from lfjc.studies import pil
+    why = pil.missing_tools()
+    if why:
+        pytest.skip(why)
+    return pil.build_images(project_root / "build" / "mcu", project_root / "generated_c")

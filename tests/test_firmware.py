@@ -20,10 +20,9 @@ pytestmark = pytest.mark.skipif(shutil.which("cmake") is None or shutil.which("g
 
 
 @pytest.fixture(scope="module")
-def fw_build(tmp_path_factory):
-    d = tmp_path_factory.mktemp("fw")
-    binary = harness.build(build_dir=d)
-    return d, binary
+def fw_build(harness_build_dir, harness_binary):
+    """The session's harness build (conftest.py), built once."""
+    return harness_build_dir, harness_binary
 
 
 def test_ctest_suite_passes(fw_build):

@@ -19,9 +19,9 @@ OVERRUN_EXIT = 25
 
 
 @pytest.fixture(scope="module")
-def fw(tmp_path_factory):
-    d = tmp_path_factory.mktemp("fw_timing")
-    return harness.build(build_dir=d)
+def fw(harness_binary):
+    """The session's harness (conftest.py)."""
+    return harness_binary
 
 
 def _run(fw, tmp_path, duration, *extra, name="run.csv"):

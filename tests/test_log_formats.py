@@ -14,8 +14,8 @@ from lfjc.cli import main
 from lfjc.io.logs import LogError, load_log, parse_columns, read_log
 
 
-def lfjc(*args):
-    return subprocess.run([sys.executable, "-m", "lfjc.cli", *args], capture_output=True, text=True)
+def lfjc(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "lfjc.cli", *args], capture_output=True, text=True, cwd=cwd)
 
 
 @pytest.fixture(scope="module")
@@ -164,14 +164,11 @@ def test_identify_reads_mat_and_validates_with_a_figure(tmp_path):
     assert Image.open(png).info.get("dpi", (80, 80))[0] == pytest.approx(80, abs=1)
 
 
-@pytest.mark.skipif(__import__("shutil").which("cmake") is None or __import__("shutil").which("gcc") is None,
-                    reason="needs cmake and gcc to build the harness")
-def test_lfjc_run_writes_mat_equal_to_its_csv(tmp_path):
-    from lfjc.hardware import harness
-    harness.build()
+def test_lfjc_run_writes_mat_equal_to_its_csv(built_project, tmp_path):
+    """In the session's project, its harness built (conftest.py)."""
     run = ["run", "--daq", "sim", "--controller", "gdi", "--reference", "square", "--duration", "1", "--fast"]
     for name in ("r.csv", "r.mat"):
-        p = lfjc(*run, "--log", str(tmp_path / name))
+        p = lfjc(*run, "--log", str(tmp_path / name), cwd=built_project)
         assert p.returncode == 0, p.stderr
     assert sorted(f.name for f in tmp_path.iterdir()) == ["r.csv", "r.csv.json", "r.mat", "r.mat.json"]
     c, m = read_log(tmp_path / "r.csv"), load_log(tmp_path / "r.mat")
@@ -184,13 +181,11 @@ def test_lfjc_run_writes_mat_equal_to_its_csv(tmp_path):
     assert side["steps"] == c["t"].size and side["controller"] == "gdi"
 
 
-def test_lfjc_pil_writes_mat_equal_to_its_csv(tmp_path):
-    from lfjc.studies import pil
-    if pil.missing_tools():
-        pytest.skip(pil.missing_tools())
+def test_lfjc_pil_writes_mat_equal_to_its_csv(project_root, pil_images, tmp_path):
+    """In the session's project, its PIL images built (conftest.py)."""
     run = ["pil", "--controller", "lqr", "--reference", "square", "--duration", "0.3"]
     for name in ("p.csv", "p.mat"):
-        p = lfjc(*run, "--log", str(tmp_path / name))
+        p = lfjc(*run, "--log", str(tmp_path / name), cwd=project_root)
         assert p.returncode == 0, p.stderr
     c, m = read_log(tmp_path / "p.csv"), load_log(tmp_path / "p.mat")
     assert "mcu_step_instructions" in m

@@ -1,8 +1,9 @@
 """Processor in the loop: the generated controller on an emulated Cortex-M4F (QEMU
 mps2-an386) computes what the host computes.
 
-The images are built from a fresh generation of the current config (the drift check of
-``generated_c/`` itself is tests/test_codegen.py), so these tests follow the law as it is.
+The images are the session's (conftest.py, ``pil_images``), built once from the project's copy
+of ``generated_c/``; that it is what the current config generates is tests/test_codegen.py's
+drift check.
 Sensing is ideal: the measurement sent to the MCU is the true plant state.
 """
 
@@ -14,8 +15,6 @@ import numpy as np
 import pytest
 
 from lfjc.studies import pil
-from lfjc.codegen import generate
-from lfjc.codegen.tree import write_tree
 from lfjc.derive import CONTROLLERS, build_controller
 from lfjc.io.logs import read_log
 from lfjc.sim.metrics import compute_metrics
@@ -32,11 +31,8 @@ AGDI_SINGLE_BUDGET = 3000  # instructions per lfjc_agdi_step in single precision
 
 
 @pytest.fixture(scope="module")
-def trees(cfg, tmp_path_factory):
-    root = tmp_path_factory.mktemp("pil")
-    write_tree(generate(cfg), root / "gen")
-    build = pil.build_images(root / "mcu", root / "gen")
-    return {"gen": root / "gen", "build": build}
+def trees(project_root, pil_images):
+    return {"gen": project_root / "generated_c", "build": pil_images}
 
 
 @pytest.fixture(scope="module")

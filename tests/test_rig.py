@@ -17,14 +17,9 @@ needs_build = pytest.mark.skipif(shutil.which("cmake") is None or shutil.which("
 
 
 @pytest.fixture(scope="module")
-def double(tmp_path_factory):
-    """lfjc_fw linked with the HIL test double (only that target is built)."""
-    d = tmp_path_factory.mktemp("fw_double")
-    subprocess.run(["cmake", "-S", str(harness.SOURCE_DIR), "-B", str(d), f"-DLFJC_GENERATED_DIR={harness.GENERATED_DIR}",
-                    "-DCMAKE_BUILD_TYPE=Release"], check=True, capture_output=True)
-    subprocess.run(["cmake", "--build", str(d), "--target", "lfjc_fw_hil_double", "-j2"], check=True,
-                   capture_output=True)
-    return d / "tests" / "lfjc_fw_hil_double"
+def double(harness_build_dir):
+    """lfjc_fw linked with the HIL test double, of the session's harness build (conftest.py)."""
+    return harness_build_dir / "tests" / "lfjc_fw_hil_double"
 
 
 def _edit(text, key, value):
