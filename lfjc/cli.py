@@ -212,7 +212,7 @@ def _probe_writable(d, option, path) -> None:
     try:
         fd, tmp = tempfile.mkstemp(dir=d, prefix=".lfjc-probe-")
     except OSError as exc:
-        raise UsageError(f"{option} {str(path)!r}: cannot write in {str(d)!r}: {exc.strerror or exc}") from None
+        raise UsageError(f"{option} {str(path)!r}: cannot write in {str(d)!r}: {_os_why(exc)}") from None
     os.close(fd)
     os.unlink(tmp)
 
@@ -227,7 +227,13 @@ def _examine(p, option, text) -> None:
         if os.path.islink(p):
             raise UsageError(f"{option} {text!r}: a dangling symbolic link (to {os.readlink(p)!r})") from None
     except OSError as exc:
-        raise UsageError(f"{option} {text!r}: {exc.strerror or exc}") from None
+        raise UsageError(f"{option} {text!r}: {_os_why(exc)}") from None
+
+
+def _os_why(exc: OSError) -> str:
+    """The reason of an OSError as the rest of the messages write it ("not a directory")."""
+    why = exc.strerror or str(exc)
+    return why[:1].lower() + why[1:]
 
 
 def _check_out_path(path, option="--out", suffixes=None):
@@ -659,13 +665,14 @@ def cmd_run(args) -> int:
     if cfg.sha256 != _generated_config_sha256():
         raise UsageError(f"generated_c/ was not generated from {cfg.path}: run 'lfjc codegen --config "
                          f"{cfg.path}' and 'lfjc build' first")
-    scenario = _scenario_arg(getattr(args, "scenario", None), args, runs=True)
-    sensor = args.sensor or "rig"
-    if scenario is not None:
+    if getattr(args, "scenario", None) is not None:  # the options first, then the file's contents
         if args.daq != "sim":
             raise UsageError("--scenario: only the virtual cart (--daq sim) simulates a scenario")
         if args.sensor is not None:
             raise UsageError("--sensor and --scenario both given: the scenario names its sensor path ([sensor].path)")
+    scenario = _scenario_arg(getattr(args, "scenario", None), args, runs=True)
+    sensor = args.sensor or "rig"
+    if scenario is not None:
         if scenario.sensor == "rig" and not scenario.quantization:
             raise UsageError(f"--scenario {scenario.path}: the virtual cart's rig path always has encoder "
                              f"counts and the DAC step: set [sensor].quantization = true")

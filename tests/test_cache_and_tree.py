@@ -71,7 +71,7 @@ def test_cache_builds_are_byte_identical_across_processes(cache):
 def test_cache_refuses_a_directory_others_can_write(cache):
     cache.mkdir(mode=0o700)
     os.chmod(cache, 0o777)
-    with pytest.raises(native.CacheError, match="writable by other users"):
+    with pytest.raises(native.CacheError, match="writable by all users"):
         native.compile_function(_tiny())
 
 

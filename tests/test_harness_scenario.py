@@ -25,10 +25,9 @@ TOL = 1e-12  # m (the runs agree to 4e-16 m: the same generated shapes and delay
 
 
 @pytest.fixture(scope="module")
-def fw(tmp_path_factory):
-    d = tmp_path_factory.mktemp("fw_sc")
-    harness.build(build_dir=d)
-    return d
+def fw(harness_build_dir):
+    """The session's harness build directory (conftest.py)."""
+    return harness_build_dir
 
 
 def _harness_run(fw, cfg, scenario, ctrl, ref, tmp_path, sensor=None):
@@ -108,8 +107,8 @@ def test_rig_noise_is_seeded_and_of_the_scenarios_size(cfg, fw, tmp_path):
     assert fw_itae == pytest.approx(py_itae, rel=0.3)
 
 
-def _lfjc(*args):
-    return subprocess.run([sys.executable, "-m", "lfjc.cli", *args], capture_output=True, text=True)
+def _lfjc(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "lfjc.cli", *args], capture_output=True, text=True, cwd=cwd)
 
 
 @pytest.mark.parametrize("extra,needle", [
@@ -138,16 +137,15 @@ def test_lfjc_fw_refuses_a_malformed_scenario_file(fw, tmp_path):
         assert not log.exists()
 
 
-def test_lfjc_run_scenario_agrees_with_lfjc_simulate_scenario(tmp_path):
-    """The commands themselves: ``lfjc run --daq sim --fast --scenario`` (build/fw, built here
-    as ``lfjc build`` does) against ``lfjc simulate --scenario``, trajectories and ITAE."""
-    p = _lfjc("build")
-    assert p.returncode == 0, p.stderr
+def test_lfjc_run_scenario_agrees_with_lfjc_simulate_scenario(built_project, tmp_path):
+    """The commands themselves: ``lfjc run --daq sim --fast --scenario`` (in a project whose
+    harness ``lfjc build`` built, conftest.py) against ``lfjc simulate --scenario``,
+    trajectories and ITAE."""
     sc = str(SCENARIO_DIR / "cart_force_step.toml")
     common = ["--controller", "agdi", "--reference", "square", "--duration", "10", "--scenario", sc]
-    p = _lfjc("run", "--daq", "sim", "--fast", "--log", str(tmp_path / "run.csv"), *common)
+    p = _lfjc("run", "--daq", "sim", "--fast", "--log", str(tmp_path / "run.csv"), *common, cwd=built_project)
     assert p.returncode == 0, p.stderr
-    p = _lfjc("simulate", "--out", str(tmp_path / "sim.csv"), "--json", *common)
+    p = _lfjc("simulate", "--out", str(tmp_path / "sim.csv"), "--json", *common, cwd=built_project)
     assert p.returncode == 0, p.stderr
     sim_metrics = json.loads(p.stdout)
     run, sim = read_log(tmp_path / "run.csv"), read_log(tmp_path / "sim.csv")

@@ -25,7 +25,9 @@ EDITS = (("position_budget = 0.0091743 ", "position_budget = 0.012 "),  # [lqr]:
 
 
 @pytest.fixture(scope="module")
-def builds(tmp_path_factory, default_text):
+def builds(tmp_path_factory, default_text, harness_binary):
+    """``base``: the session's harness (conftest.py); ``rebuilt``: the harness built here from a
+    tree generated from the edited config (only what these tests run: no C unit tests)."""
     root = tmp_path_factory.mktemp("gains")
     text = default_text
     for a, b in EDITS:
@@ -35,9 +37,10 @@ def builds(tmp_path_factory, default_text):
     cfg_path.write_text(text)
     edited = load_config(cfg_path)
     write_tree(generate(edited), root / "gen")
-    return {"base": harness.build(build_dir=root / "fw_base"),
-            "rebuilt": harness.build(build_dir=root / "fw_rebuilt", generated_dir=root / "gen"),
-            "edited": edited, "root": root}
+    return {"base": harness_binary,
+            "rebuilt": harness.build(build_dir=root / "fw_rebuilt", generated_dir=root / "gen",
+                                     extra_args=("-DBUILD_TESTING=OFF",)),
+            "edited": edited, "root": root, "project": harness_binary.parent.parent.parent}
 
 
 def _run(binary, log, ctrl, *extra):
@@ -87,8 +90,9 @@ def test_structure_hash_ignores_gains_and_names_the_structure(cfg, builds):
     assert len({harness.structure_sha256(c) for c in ("lqr", "gdi", "agdi", "lqi")}) == 4
 
 
-def _lfjc(*args):
-    return subprocess.run([sys.executable, "-m", "lfjc.cli", *args], capture_output=True, text=True)
+def _lfjc(*args, cwd):
+    """``lfjc`` run in a project (``cwd``), as a user runs it."""
+    return subprocess.run([sys.executable, "-m", "lfjc.cli", *args], capture_output=True, text=True, cwd=cwd)
 
 
 @pytest.mark.parametrize("content,needle", [
@@ -97,14 +101,14 @@ def _lfjc(*args):
     ("c1 = 1.0\n", "'c1' is not a gain of lqr"),
     ('K_xc = "a"\n', "expected a finite number"),
     ("K_xc = nan\n", "expected a finite number"),
-    ("K_xc = \n", "cannot read"),
+    ("K_xc = \n", "not valid TOML"),
 ])
-def test_lfjc_run_refuses_gains_of_another_law(tmp_path, content, needle):
+def test_lfjc_run_refuses_gains_of_another_law(built_project, tmp_path, content, needle):
     g = tmp_path / "g.toml"
     g.write_text(content)
     log = tmp_path / "x.csv"
     p = _lfjc("run", "--daq", "sim", "--controller", "lqr", "--reference", "square", "--duration", "1",
-              "--log", str(log), "--fast", "--gains", str(g))
+              "--log", str(log), "--fast", "--gains", str(g), cwd=built_project)
     assert p.returncode == 2 and needle in p.stderr and len(p.stderr.strip().splitlines()) == 1, p.stderr
     assert not log.exists()
 
@@ -176,14 +180,19 @@ def test_sigusr1_reloads_the_gains_between_samples_and_a_bad_file_keeps_them(bui
     assert p.returncode == 0, p.stderr
     plain, run = read_log(tmp_path / "plain.csv"), read_log(log)
     if side["skipped_periods"] == 0:
+        # The runtime-gain step (gains as parameters) and the fixed one (gains folded into the
+        # expressions by CasADi) evaluate the same sums in another order: they agree to
+        # rounding, n eps sum|K_i x_i| < 1e-12 V for the five gains at this run's states, which
+        # the stable closed loop does not amplify beyond 1e-9 V; the reloaded gains change the
+        # command by more than 1e-3 V.
         n = min(k, run["t"].size)
-        assert np.array_equal(run["u"][:n], plain["u"][:n])
-        assert not np.array_equal(run["u"][k:k + 500], plain["u"][k:k + 500])
+        assert np.max(np.abs(run["u"][:n] - plain["u"][:n])) <= 1e-9
+        assert np.max(np.abs(run["u"][k:k + 500] - plain["u"][k:k + 500])) > 1e-3
 
 
 def test_lfjc_run_forwards_sigusr1_after_reading_the_toml_again(builds, tmp_path):
     import signal
-    p = _lfjc("build")
+    p = _lfjc("build", cwd=builds["project"])
     assert p.returncode == 0, p.stderr
     law = build_controller("lqr", builds["edited"])
     toml = tmp_path / "g.toml"
@@ -192,7 +201,7 @@ def test_lfjc_run_forwards_sigusr1_after_reading_the_toml_again(builds, tmp_path
     proc = subprocess.Popen([sys.executable, "-m", "lfjc.cli", "run", "--daq", "sim", "--controller", "lqr",
                              "--reference", "square", "--duration", "3", "--log", str(log), "--gains", str(toml),
                              "--max-consecutive-overruns", "0", "--max-overruns", "0"],
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True, cwd=builds["project"])
     _wait_started(log, proc)
     _gains_toml(toml, law)
     proc.send_signal(signal.SIGUSR1)

@@ -112,7 +112,8 @@ def test_init_refuses_a_non_empty_directory_and_force_keeps_other_files(tmp_path
     (d / "configs" / "stale.toml").write_text("old")
     assert cli.main(["init", str(d), "--force"]) == 0
     assert (d / "notes.txt").read_text() == "mine" and (d / "README.md").read_text() == "my readme"
-    assert not (d / "configs" / "stale.toml").exists() and (d / "configs" / "lfjc_default.toml").is_file()
+    # the user's own file in configs/ is kept: --force replaces only the files init writes
+    assert (d / "configs" / "stale.toml").read_text() == "old" and (d / "configs" / "lfjc_default.toml").is_file()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["proj"]
     assert not [p for p in d.iterdir() if p.name.startswith(".configs")]
 

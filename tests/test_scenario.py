@@ -93,20 +93,17 @@ def test_nominal_scenario_is_the_ideal_simulator(cfg, lqr):
     assert np.max(np.abs(a.x - b.x)) <= 1e-12 and np.max(np.abs(a.u - b.u)) <= 1e-12
 
 
-def test_delay_one_equals_the_twin_computation_delay(golden_twindelay):
+def test_delay_one_equals_the_twin_computation_delay():
+    """Two code paths run here, on one machine: a scenario's one-sample delay and the twin's
+    ``computation_delay`` switch compute the same loop (to rounding: 1e-12 on states of order
+    0.01-1 and a command of order 10 V)."""
     from lfjc.core.config import PROJECT_ROOT, load_config
-    cfg = load_config(PROJECT_ROOT / "configs" / "tuning" / "defaults_2026-12-13.toml")  # the golden logs' config
-    for name, ref in golden_twindelay.items():
+    cfg = load_config(PROJECT_ROOT / "configs" / "tuning" / "defaults_2026-12-13.toml")
+    for name in ("lqr", "gdi", "agdi"):
         law = build_controller(name, cfg)
         r = TwinLoop(cfg, law, scenario=Scenario("d1", sensor="rig", delay=1.0)).run("square", 1.5)
-        assert np.max(np.abs(np.column_stack([r.x, r.u]) - ref)) <= 1e-12, name
-
-
-@pytest.fixture(scope="module")
-def golden_twindelay():
-    from pathlib import Path
-    g = np.load(Path(__file__).parent / "data" / "loop_golden.npz")
-    return {n: g[f"twindelay_{n}"] for n in ("lqr", "gdi", "agdi")}
+        ref = TwinLoop(cfg.replace("twin", computation_delay=True), law).run("square", 1.5)
+        assert np.max(np.abs(np.column_stack([r.x, r.u]) - np.column_stack([ref.x, ref.u]))) <= 1e-12, name
 
 
 @pytest.mark.parametrize("delay", [1.0, 2.0])

@@ -32,11 +32,10 @@ POLL_S = 30.0        # the longest wait for a condition polled below
 
 
 @pytest.fixture(scope="module")
-def built():
-    """``lfjc run`` runs build/fw/lfjc_fw: build it there, as ``lfjc build`` does."""
-    p = subprocess.run([str(LFJC), "build"], capture_output=True, text=True, timeout=600)
-    assert p.returncode == 0, p.stderr
-    return harness.binary_path()
+def built(built_project):
+    """``lfjc run`` runs build/fw/lfjc_fw of the project it is run in: the session's project,
+    built once by ``lfjc build`` (conftest.py); every ``lfjc`` here runs there."""
+    return built_project
 
 
 def _poll(cond, what, proc=None, timeout=POLL_S):
@@ -65,12 +64,12 @@ def _streamed_bytes(log: Path) -> int:
     return 0
 
 
-def _start_run(log: Path, duration: str, fast: bool = False) -> subprocess.Popen:
+def _start_run(project: Path, log: Path, duration: str, fast: bool = False) -> subprocess.Popen:
     cmd = [str(LFJC), "run", "--daq", "sim", "--controller", "agdi", "--reference", "square",
            "--duration", duration, "--log", str(log)] + (["--fast"] if fast else [])
     # A session of its own: its process group is lfjc and the harness, not pytest.
     return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
+                            start_new_session=True, cwd=project)
 
 
 def _check_clean_stop(proc, log: Path, sig: signal.Signals, min_rows: int):
@@ -100,7 +99,7 @@ def _check_clean_stop(proc, log: Path, sig: signal.Signals, min_rows: int):
 ], ids=lambda v: v.name if isinstance(v, signal.Signals) else v)
 def test_signal_to_lfjc_run_stops_the_harness_cleanly(built, tmp_path, sig, target):
     log = tmp_path / "run.csv"
-    proc = _start_run(log, "30")
+    proc = _start_run(built, log, "30")
     # Ready when rows reach the disk: the harness is in its loop, its handlers installed.
     _poll(lambda: _streamed_bytes(log) > HEADER_BYTES, "the first logged rows", proc)
     if target == "group":
@@ -115,7 +114,7 @@ def test_long_paced_run_interrupted_keeps_its_rows(built, tmp_path):
     """A paced run of 10 minutes, stopped once 1,000 rows (about 1 s) have reached the disk:
     every one of them is in the final log."""
     log = tmp_path / "long.csv"
-    proc = _start_run(log, "600")
+    proc = _start_run(built, log, "600")
     _poll(lambda: _streamed_bytes(log) > HEADER_BYTES + 1000 * ROW_BYTES, "1,000 rows on disk", proc)
     os.kill(proc.pid, signal.SIGTERM)
     _check_clean_stop(proc, log, signal.SIGTERM, min_rows=1000)
@@ -125,7 +124,7 @@ def test_long_unpaced_run_interrupted_keeps_its_rows(built, tmp_path):
     """An unpaced run of an hour (3.6e6 samples, a log of ~2 GB), stopped after more rows
     than the harness's ring holds."""
     log = tmp_path / "fast.csv"
-    proc = _start_run(log, "3600", fast=True)
+    proc = _start_run(built, log, "3600", fast=True)
     _poll(lambda: _streamed_bytes(log) > 20000 * ROW_BYTES, "20,000 rows on disk", proc)
     os.killpg(proc.pid, signal.SIGINT)
     cols, _ = _check_clean_stop(proc, log, signal.SIGINT, min_rows=20000)
@@ -138,7 +137,7 @@ FAKE = """\
 #!{python}
 import os, signal, sys, time
 log = sys.argv[sys.argv.index("--log") + 1]
-tmp = f"{{log}}.tmp.{{os.getpid()}}"
+tmp = f"{{log}}.tmp.{{os.getpid()}}.Ab12Cd"  # the name runlog.c gives it (mkstemp)
 def stop(signum, frame):
     if {hang}:
         return                      # a harness that never finishes its stop
@@ -211,7 +210,7 @@ def test_harness_killed_from_outside_is_reported_and_cleaned_up(tmp_path):
     log.parent.mkdir()
     proc = _run_in_child(fw, log, grace=None)
     _poll(lambda: _streamed_bytes(log), "the stand-in harness to start", proc)
-    pid = int(next(log.parent.glob("x.csv.tmp.*")).name.rsplit(".", 1)[1])
+    pid = int(next(log.parent.glob("x.csv.tmp.*")).name.split(".")[3])
     os.kill(pid, signal.SIGKILL)
     _, err = proc.communicate(timeout=30)
     assert proc.returncode == 128 + signal.SIGKILL
@@ -237,12 +236,9 @@ def _qemu_with_cwd_under(d: Path) -> list[int]:
 @pytest.mark.parametrize("sig,target", [(signal.SIGTERM, "lfjc"), (signal.SIGINT, "group"),
                                         (signal.SIGHUP, "lfjc")],
                          ids=lambda v: v.name if isinstance(v, signal.Signals) else v)
-def test_signal_to_lfjc_pil_stops_qemu_and_writes_nothing(tmp_path, sig, target):
-    from lfjc.studies import pil
-    why = pil.missing_tools()
-    if why:
-        pytest.skip(why)
-    pil.build_images()  # as lfjc pil does first; done here so the run starts at once
+def test_signal_to_lfjc_pil_stops_qemu_and_writes_nothing(project_root, pil_images, tmp_path, sig, target):
+    """In the session's project, whose PIL images are built (conftest.py): ``lfjc pil`` finds
+    them up to date and the run starts at once."""
     tmpdir = tmp_path / "tmp"
     tmpdir.mkdir()
     out = tmp_path / "out"
@@ -250,7 +246,8 @@ def test_signal_to_lfjc_pil_stops_qemu_and_writes_nothing(tmp_path, sig, target)
     log = out / "pil.csv"
     proc = subprocess.Popen([str(LFJC), "pil", "--controller", "lqr", "--reference", "square", "--duration",
                              "600", "--log", str(log)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, start_new_session=True, env={**os.environ, "TMPDIR": str(tmpdir)})
+                            text=True, start_new_session=True, env={**os.environ, "TMPDIR": str(tmpdir)},
+                            cwd=project_root)
     qemu = _poll(lambda: _qemu_with_cwd_under(tmpdir), "QEMU to start", proc)
     # Running when QEMU has used some CPU time (it has said hello and serves samples).
     _poll(lambda: sum(int(v) for v in Path(f"/proc/{qemu[0]}/stat").read_text().rsplit(")", 1)[1].split()[11:13])
@@ -274,7 +271,7 @@ def test_a_signal_ignored_by_the_caller_stays_ignored(built, tmp_path):
     cmd = [str(LFJC), "run", "--daq", "sim", "--controller", "agdi", "--reference", "square", "--duration",
            "30", "--log", str(log)]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True, cwd=built,
                             preexec_fn=lambda: signal.signal(signal.SIGHUP, signal.SIG_IGN))
     _poll(lambda: _streamed_bytes(log) > HEADER_BYTES, "the first logged rows", proc)
     os.killpg(proc.pid, signal.SIGHUP)
