@@ -110,6 +110,20 @@ def pytest_sessionfinish(session, exitstatus):
             session.exitstatus = 1
 
 
+# ---- tiers: a test that uses a session build is not in the fast tier -------------------------
+BUILD_FIXTURES = {"project_root": "system", "built_project": "system", "harness_build_dir": "system",
+                  "harness_binary": "system", "stm32_images": "arm", "pil_images": "arm"}
+
+
+def pytest_collection_modifyitems(config, items):
+    """Mark every test that needs one of the session's builds (directly or through another
+    fixture) ``system`` or ``arm``, so that ``make check`` (the fast tier) never builds."""
+    for item in items:
+        for marker in sorted({BUILD_FIXTURES[f] for f in getattr(item, "fixturenames", ()) if f in BUILD_FIXTURES}):
+            if item.get_closest_marker(marker) is None:
+                item.add_marker(marker)
+
+
 # ---- built once per session, in temporary directories --------------------------------------
 def _need(*tools):
     missing = [t for t in tools if shutil.which(t) is None]

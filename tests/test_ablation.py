@@ -57,6 +57,7 @@ def quick(tmp_path_factory):
     return out, json.loads((out / "results.json").read_text()), (out / "report.md").read_text()
 
 
+@pytest.mark.slow
 def test_quick_structure(quick):
     out, res, report = quick
     keys = [v["key"] for v in res["variants"]]
@@ -146,6 +147,7 @@ def alive_overlay(cfg):
     return load_overlay(cfg, PROJECT_ROOT / "configs" / "tuning" / "agdi_alive_plestan.toml")
 
 
+@pytest.mark.slow
 def test_alive_overlay_meets_the_targets_its_file_states_and_loses_margin_when_risen(cfg, alive_overlay):
     """What configs/tuning/agdi_alive_plestan.toml says of itself: alive (>= 10x, back within
     2 s), matched rejection within 10 %, and with the gain risen the rig loop with one sample
@@ -172,6 +174,7 @@ def test_alive_overlay_meets_the_targets_its_file_states_and_loses_margin_when_r
     assert shipped["risen"]["modulus_margin"] == pytest.approx(shipped["rest"]["modulus_margin"], rel=0.01)
 
 
+@pytest.mark.slow
 def test_alive_search_small_run_structure(cfg):
     from lfjc.studies.ablation import alive_search
     r = alive_search(cfg, samples=2, seed=0, keep=1, refine=0, box_overrides={"rest_o": (0.01, 0.5)})

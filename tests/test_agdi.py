@@ -35,6 +35,7 @@ def lqr_itae(cfg):
 
 @pytest.mark.parametrize("name", ["gdi", "agdi"])
 @pytest.mark.parametrize("ref", ["square", "sine"])
+@pytest.mark.slow
 def test_two_loop_law_tracks_both_references_stably(loops, lqr_itae, name, ref):
     res = loops[name].run(ref)
     assert np.all(np.isfinite(res.x)) and np.all(np.isfinite(res.diag)), f"{name}/{ref}: non-finite"
@@ -51,6 +52,7 @@ def test_two_loop_law_tracks_both_references_stably(loops, lqr_itae, name, ref):
 
 @pytest.mark.parametrize("prefilter", ["none", "governed"])
 @pytest.mark.parametrize("deviation", ["linear", "quadratic"])
+@pytest.mark.slow
 def test_cart_command_derivatives_equal_finite_differences(cfg, prefilter, deviation):
     c = cfg.replace("two_loop", prefilter=prefilter, deviation=deviation)
     law = build_controller("gdi", c)
@@ -122,6 +124,7 @@ def test_scaled_inverse_projection_stays_in_unit_interval(loops):
 
 
 @pytest.mark.parametrize("freeze", [True, False])
+@pytest.mark.slow
 def test_adaptive_gains_stay_bounded_and_finite_under_long_saturation(cfg, freeze):
     # a 0.25 m square wave, unshaped, with fast adaptation: the voltage sits at its limit
     # the paper's adaptation (C_hat in [0, C_hat_max]), whatever law the config ships

@@ -98,6 +98,7 @@ def test_the_undamaged_inputs_are_accepted(tmp_path, capsys):
     capsys.readouterr()
 
 
+@pytest.mark.slow
 def test_every_malformed_input_gives_one_line_exit_2_and_writes_nothing(cases, tmp_path):
     t0 = time.perf_counter()
     failures = []
@@ -123,6 +124,7 @@ SUBPROCESS_SAMPLE = ("analyze/fifo", "identify/dev_zero", "identify/period_2ms",
                      "codegen/rk4_substeps=1e9", "compare/out_proc", "identify/out_proc")
 
 
+@pytest.mark.slow
 def test_a_sample_behaves_the_same_in_a_real_process(cases, tmp_path):
     by_name = {c.name: c for c in cases}
     for i, name in enumerate(SUBPROCESS_SAMPLE):

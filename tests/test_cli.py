@@ -11,6 +11,7 @@ def lfjc(*args):
     return subprocess.run([sys.executable, "-m", "lfjc.cli", *args], capture_output=True, text=True)
 
 
+@pytest.mark.slow
 def test_simulate_writes_csv_and_prints_json_metrics(tmp_path):
     out = tmp_path / "run.csv"
     plot = tmp_path / "run.png"
@@ -28,6 +29,7 @@ def test_simulate_writes_csv_and_prints_json_metrics(tmp_path):
     assert not list(tmp_path.glob("*.tmp*"))
 
 
+@pytest.mark.slow
 def test_simulate_rig_sensor_square_reports_step_figures(tmp_path):
     p = lfjc("simulate", "--controller", "lqr", "--reference", "square", "--sensor", "rig", "--duration", "3",
              "--out", str(tmp_path / "r.csv"), "--json")
@@ -51,6 +53,7 @@ BAD_ARGS = [
 
 
 @pytest.mark.parametrize("args,needle", BAD_ARGS, ids=[n for _, n in BAD_ARGS])
+@pytest.mark.slow
 def test_bad_arguments_give_one_line_and_exit_2(tmp_path, args, needle):
     args = [str(tmp_path / "X") if a == "X" else a for a in args]
     p = lfjc(*args)
@@ -92,6 +95,7 @@ def test_output_paths_are_checked_before_any_work(tmp_path, capsys, monkeypatch,
 
 
 @pytest.mark.parametrize("value", ["1_0", "\u0661", " 2", "0x1"])
+@pytest.mark.slow
 def test_numbers_on_the_command_line_are_plain_decimals(tmp_path, value):
     p = lfjc("simulate", "--controller", "lqr", "--reference", "sine", "--duration", value,
              "--out", str(tmp_path / "o.csv"))
@@ -99,6 +103,7 @@ def test_numbers_on_the_command_line_are_plain_decimals(tmp_path, value):
     assert not (tmp_path / "o.csv").exists()
 
 
+@pytest.mark.slow
 def test_old_spellings_work_with_one_deprecation_line(tmp_path):
     """simulate --out (now --log): same log, one stderr line naming the new spelling."""
     new, old = tmp_path / "new.csv", tmp_path / "old.csv"
@@ -119,6 +124,7 @@ def test_an_error_with_an_old_spelling_stays_one_line(tmp_path):
 
 @pytest.mark.parametrize("cmd", ["simulate", "analyze", "identify", "compare", "twin-compare", "montecarlo",
                                  "margins", "paper-conditions"])
+@pytest.mark.slow
 def test_every_drawing_command_takes_dpi(cmd):
     p = lfjc(cmd, "--help")
     assert p.returncode == 0 and "--dpi" in p.stdout, cmd
@@ -127,6 +133,7 @@ def test_every_drawing_command_takes_dpi(cmd):
 
 
 @pytest.mark.parametrize("value", ["0", "49", "1201", "1e3", "abc"])
+@pytest.mark.slow
 def test_bad_dpi_is_one_line(value):
     p = lfjc("analyze", "x.csv", "--dpi", value)
     assert p.returncode == 2 and len(p.stderr.splitlines()) == 1 and "--dpi" in p.stderr, p.stderr

@@ -68,6 +68,7 @@ def expected(cfg):
     return float(u)
 
 
+@pytest.mark.slow
 def test_consumer_with_add_subdirectory_double_and_single(tmp_path, expected):
     gen = tmp_path / "generated_c"
     shutil.copytree(DEFAULT_OUT, gen)
@@ -77,6 +78,7 @@ def test_consumer_with_add_subdirectory_double_and_single(tmp_path, expected):
         assert u == pytest.approx(expected, rel=tol, abs=tol), target
 
 
+@pytest.mark.slow
 def test_consumer_with_find_package_after_install(tmp_path, expected):
     prefix = tmp_path / "prefix"
     _cmake("-S", DEFAULT_OUT, "-B", tmp_path / "pkg", "-DCMAKE_BUILD_TYPE=Release")

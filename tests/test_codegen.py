@@ -125,6 +125,7 @@ def test_to_single_rewrites_literals_and_calls_but_not_identifiers_or_comments()
     assert c_float(0.1) == "0.1f"
 
 
+@pytest.mark.slow
 def test_cli_writes_a_tree_that_check_then_accepts(tmp_path, capsys, tree):
     out = tmp_path / "gen"
     rc, stdout, _ = _run(capsys, "--out", str(out))

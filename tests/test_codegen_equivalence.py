@@ -110,6 +110,7 @@ def _law_reference(law, cfg, y, r, z, p):
 
 
 @pytest.mark.parametrize("name", CONTROLLERS)
+@pytest.mark.slow
 def test_controller_c_api_matches_the_python_law(cfg, laws, runs, built, name):
     law = laws[name]
     rng = np.random.default_rng(4)
@@ -128,6 +129,7 @@ def test_controller_c_api_matches_the_python_law(cfg, laws, runs, built, name):
 
 
 @pytest.mark.parametrize("name", CONTROLLERS)
+@pytest.mark.slow
 def test_raw_casadi_entry_points_match_the_functions_they_were_generated_from(cfg, laws, runs,
                                                                              built, name):
     law = laws[name]
@@ -141,6 +143,7 @@ def test_raw_casadi_entry_points_match_the_functions_they_were_generated_from(cf
             assert err <= REL_TOL, f"{fs[key].name()} output {i}: max rel diff {err:.3g}"
 
 
+@pytest.mark.slow
 def test_plant_step_c_matches_the_python_plant(cfg, runs, built):
     rng = np.random.default_rng(6)
     run = runs[("agdi", "ideal", "square")]
@@ -285,6 +288,7 @@ def test_plant_output_may_alias_input_and_diag_may_be_null(laws, built):
     assert u[0].value == u[1].value and list(states[0]) == list(states[1])
 
 
+@pytest.mark.slow
 def test_single_precision_tree_builds_for_a_cortex_m4_without_any_double_arithmetic(built, tmp_path):
     """On an FPU that has only single precision a double operation becomes a call into the
     soft-float library (``__aeabi_d*``); none may appear."""
@@ -315,6 +319,7 @@ def test_single_precision_tree_builds_for_a_cortex_m4_without_any_double_arithme
     assert not doubles, f"double-precision operations in the single-precision tree: {doubles}"
 
 
+@pytest.mark.slow
 def test_every_generated_function_has_a_small_fixed_stack_frame(built, tmp_path):
     import subprocess
     from concurrent.futures import ThreadPoolExecutor

@@ -19,6 +19,7 @@ def short_study(cfg, tmp_path_factory):
     return out, res
 
 
+@pytest.mark.slow
 def test_compare_writes_results_report_and_four_figures(short_study):
     out, _ = short_study
     for name in ("results.json", "report.md") + FIGURES:
@@ -70,6 +71,7 @@ def test_compare_rejects_bad_arguments_with_exit_2(tmp_path, capsys):
     assert not (tmp_path / "x").exists(), "nothing may be written on bad arguments"
 
 
+@pytest.mark.slow
 def test_compare_cli_runs_end_to_end(tmp_path):
     out = tmp_path / "cmp"
     r = subprocess.run([sys.executable, "-m", "lfjc.cli", "compare", "--duration", "2", "--sensor", "rig",

@@ -48,6 +48,7 @@ def test_performance_function_equals_closed_loop_metrics(cfg, lqr_law, lqr_vm, k
         assert d[k] == pytest.approx(m[k], rel=1e-10, abs=1e-15), f"{k}: diffsim {d[k]} vs sim {m[k]}"
 
 
+@pytest.mark.slow
 def test_compiled_with_adjoint_equals_virtual_machine(cfg, lqr_law, lqr_vm):
     comp = DiffSim(cfg, lqr_law, SHORT, backend="compiled")
     a, b = comp.jacobian("sine"), lqr_vm.jacobian("sine")

@@ -25,6 +25,7 @@ def fw_build(harness_build_dir, harness_binary):
     return harness_build_dir, harness_binary
 
 
+@pytest.mark.slow
 def test_ctest_suite_passes(fw_build):
     d, _ = fw_build
     p = subprocess.run(["ctest", "--test-dir", str(d), "--output-on-failure", "-j2"], capture_output=True,
@@ -44,6 +45,7 @@ def _run_fw(binary, tmp_path, ctrl, ref, sensor, duration, extra=()):
 
 
 @pytest.mark.parametrize("ctrl", CONTROLLERS)
+@pytest.mark.slow
 def test_fast_ideal_run_matches_python_simulation(cfg, fw_build, tmp_path, ctrl):
     _, binary = fw_build
     # %.17g: the 9-digit schema format would itself differ from the simulation by up to 5e-9 V.
@@ -65,6 +67,7 @@ def test_fast_ideal_run_matches_python_simulation(cfg, fw_build, tmp_path, ctrl)
 
 @pytest.mark.parametrize("ctrl", CONTROLLERS)
 @pytest.mark.parametrize("ref", ("square", "sine"))
+@pytest.mark.slow
 def test_rig_sensing_itae_within_one_percent_of_python(cfg, fw_build, tmp_path, ctrl, ref):
     _, binary = fw_build
     fw = log_metrics(read_log(_run_fw(binary, tmp_path, ctrl, ref, "rig", 10.0)), square=(ref == "square"))

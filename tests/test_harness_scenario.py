@@ -47,6 +47,7 @@ CASES = [(c, "cart_force_step") for c in ("agdi", "gdi", "lqi", "lqr")] + [
 
 
 @pytest.mark.parametrize("ctrl,name", CASES)
+@pytest.mark.slow
 def test_virtual_cart_runs_the_scenario_the_simulator_runs(cfg, fw, tmp_path, ctrl, name):
     sc = load_scenario(SCENARIO_DIR / f"{name}.toml")
     cols, side = _harness_run(fw, cfg, sc, ctrl, "square", tmp_path)
@@ -137,6 +138,7 @@ def test_lfjc_fw_refuses_a_malformed_scenario_file(fw, tmp_path):
         assert not log.exists()
 
 
+@pytest.mark.slow
 def test_lfjc_run_scenario_agrees_with_lfjc_simulate_scenario(built_project, tmp_path):
     """The commands themselves: ``lfjc run --daq sim --fast --scenario`` (in a project whose
     harness ``lfjc build`` built, conftest.py) against ``lfjc simulate --scenario``,

@@ -88,6 +88,7 @@ def test_unpaced_runs_have_no_late_samples_and_log_the_latency(fw, tmp_path):
     assert side["io_mode"] is None  # the virtual cart has no board and no I/O mode
 
 
+@pytest.mark.slow
 def test_paced_10s_run_reports_its_latency_distribution(fw, tmp_path):
     p, log, side = _run(fw, tmp_path, 10, "--max-consecutive-overruns", "0", "--max-overruns", "0")
     assert p.returncode == 0, p.stderr

@@ -35,6 +35,7 @@ def noisy_log(cfg, tmp_path_factory):
     return path, _twin_log(cfg, path, 4.0, noise_std=5e-5, noise_seed=7)
 
 
+@pytest.mark.slow
 def test_noisy_log_error_lies_within_the_reported_uncertainty(cfg, noisy_log):
     path, truth = noisy_log
     ident = identify(cfg, read_log(path))
@@ -45,6 +46,7 @@ def test_noisy_log_error_lies_within_the_reported_uncertainty(cfg, noisy_log):
         assert abs(v - truth[n]) < 3.5 * s, f"{n}: error {v - truth[n]:.3g} vs 1-sigma {s:.3g}"
 
 
+@pytest.mark.slow
 def test_coulomb_friction_is_fitted_when_enabled(cfg, tmp_path):
     path = tmp_path / "friction.csv"
     truth = _twin_log(cfg, path, 1.0, coulomb_c=0.4, coulomb_jc=0.1)
@@ -55,6 +57,7 @@ def test_coulomb_friction_is_fitted_when_enabled(cfg, tmp_path):
         assert abs(v / truth[n] - 1) < 0.02, f"{n}: identified {v}, true {truth[n]}"
 
 
+@pytest.mark.slow
 def test_noise_free_log_recovers_parameters_within_2_percent_into_a_loadable_config(cfg, clean_log, tmp_path,
                                                                                     capsys):
     path, truth = clean_log
@@ -106,6 +109,7 @@ def _one_error_line(capsys):
     return cap.out, lines[0]
 
 
+@pytest.mark.slow
 def test_non_convergence_is_one_line_exit_2_and_no_report(clean_log, tmp_path, capsys):
     path, _ = clean_log
     out = tmp_path / "identified.toml"

@@ -58,6 +58,7 @@ def _gains_toml(path, law, **extra):
 
 
 @pytest.mark.parametrize("ctrl", ("lqr", "agdi"))
+@pytest.mark.slow
 def test_run_with_gains_equals_a_rebuild_with_those_gains(cfg, builds, tmp_path, ctrl):
     law_new = build_controller(ctrl, builds["edited"])
     law_old = build_controller(ctrl, cfg)
@@ -103,6 +104,7 @@ def _lfjc(*args, cwd):
     ("K_xc = nan\n", "expected a finite number"),
     ("K_xc = \n", "not valid TOML"),
 ])
+@pytest.mark.slow
 def test_lfjc_run_refuses_gains_of_another_law(built_project, tmp_path, content, needle):
     g = tmp_path / "g.toml"
     g.write_text(content)
@@ -145,6 +147,7 @@ def _wait_json(path, proc, timeout=60):
     return json.loads(path.read_text())
 
 
+@pytest.mark.slow
 def test_sigusr1_reloads_the_gains_between_samples_and_a_bad_file_keeps_them(builds, tmp_path):
     import signal
     import time
@@ -190,6 +193,7 @@ def test_sigusr1_reloads_the_gains_between_samples_and_a_bad_file_keeps_them(bui
         assert np.max(np.abs(run["u"][k:k + 500] - plain["u"][k:k + 500])) > 1e-3
 
 
+@pytest.mark.slow
 def test_lfjc_run_forwards_sigusr1_after_reading_the_toml_again(builds, tmp_path):
     import signal
     p = _lfjc("build", cwd=builds["project"])

@@ -39,6 +39,7 @@ def _analyze(*args):
 KEYS = ("itae_xc", "itae_xjc", "iae_xc", "peak_u", "rms_u", "overshoot_xc_pct", "settling_xc_s")
 
 
+@pytest.mark.slow
 def test_mat_round_trip_equals_the_csv_path(runs):
     (csv, sim_csv), (mat, sim_mat) = runs["csv"], runs["mat"]
     a_csv, a_mat = _analyze(str(csv)), _analyze(str(mat))
@@ -57,6 +58,7 @@ def test_mat_round_trip_equals_the_csv_path(runs):
     assert json.loads((mat.parent / "sq.mat.json").read_text())["steps"] == c["t"].size
 
 
+@pytest.mark.slow
 def test_quarc_matrix_layout_with_units(runs, tmp_path):
     """A QUARC "To Host File" matrix: row 1 time, then signals, here in mm and shuffled."""
     c = read_log(runs["csv"][0])
@@ -73,6 +75,7 @@ def test_quarc_matrix_layout_with_units(runs, tmp_path):
     assert p.returncode == 2 and len(p.stderr.splitlines()) == 1 and "--columns" in p.stderr
 
 
+@pytest.mark.slow
 def test_simulink_structure_with_time(runs, tmp_path):
     c = read_log(runs["csv"][0])
     vals = np.column_stack([c["r"], c["x_c"], c["x_jc"], c["u"]])
@@ -86,6 +89,7 @@ def test_simulink_structure_with_time(runs, tmp_path):
         assert by_label[k] == by_index[k] == pytest.approx(ref[k], rel=1e-12), k
 
 
+@pytest.mark.slow
 def test_csv_with_columns_mapping_and_scaling(runs, tmp_path):
     c = read_log(runs["csv"][0])
     f = tmp_path / "other.csv"
@@ -146,6 +150,7 @@ def test_mat_size_cap(tmp_path, monkeypatch, capsys):
     assert "MiB read for a .mat log" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_identify_reads_mat_and_validates_with_a_figure(tmp_path):
     p = lfjc("simulate", "--controller", "lqr", "--reference", "chirp", "--duration", "2",
              "--log", str(tmp_path / "chirp.mat"))
@@ -164,6 +169,7 @@ def test_identify_reads_mat_and_validates_with_a_figure(tmp_path):
     assert Image.open(png).info.get("dpi", (80, 80))[0] == pytest.approx(80, abs=1)
 
 
+@pytest.mark.slow
 def test_lfjc_run_writes_mat_equal_to_its_csv(built_project, tmp_path):
     """In the session's project, its harness built (conftest.py)."""
     run = ["run", "--daq", "sim", "--controller", "gdi", "--reference", "square", "--duration", "1", "--fast"]
@@ -181,6 +187,7 @@ def test_lfjc_run_writes_mat_equal_to_its_csv(built_project, tmp_path):
     assert side["steps"] == c["t"].size and side["controller"] == "gdi"
 
 
+@pytest.mark.slow
 def test_lfjc_pil_writes_mat_equal_to_its_csv(project_root, pil_images, tmp_path):
     """In the session's project, its PIL images built (conftest.py)."""
     run = ["pil", "--controller", "lqr", "--reference", "square", "--duration", "0.3"]
@@ -193,6 +200,7 @@ def test_lfjc_pil_writes_mat_equal_to_its_csv(project_root, pil_images, tmp_path
         np.testing.assert_allclose(m[k], c[k], rtol=1e-8, atol=0)  # %.9g in the CSV
 
 
+@pytest.mark.slow
 def test_simulink_array_format_with_tout(runs, tmp_path):
     c = read_log(runs["csv"][0])
     f = tmp_path / "array.mat"

@@ -24,6 +24,7 @@ def square_log(tmp_path_factory):
     return out, json.loads(p.stdout)
 
 
+@pytest.mark.slow
 def test_analyze_reproduces_simulate_metrics(square_log, tmp_path):
     out, sim = square_log
     png = tmp_path / "a.png"
@@ -51,6 +52,7 @@ def test_square_reference_is_detected(square_log):
     ("t,r,x_c,x_jc,v_c,v_jc,u\n0,0,0,0,0,0,0\n0,0,0,0,0,0,0\n", "line 3: time does not increase"),
     ("t,r,x_c,x_jc,v_c,v_jc,u\n0,0,0,0,0,0,0\n", "fewer than two samples"),
 ])
+@pytest.mark.slow
 def test_malformed_log_names_the_line(tmp_path, body, needle):
     f = tmp_path / "bad.csv"
     f.write_text(body)
@@ -120,6 +122,7 @@ def test_special_files_are_refused_without_blocking(tmp_path):
             read_log(path)
 
 
+@pytest.mark.slow
 def test_reading_streams_in_bounded_memory(tmp_path):
     """Memory while reading is the columns (8 bytes a value), not the text: the peak resident
     size grows by less than 60 % of the file's size (reading the whole text first, as before,

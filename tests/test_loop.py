@@ -49,6 +49,7 @@ def _runs(cfg, law, name):
 
 
 @pytest.mark.parametrize("name", ["lqr", "gdi", "agdi"])
+@pytest.mark.slow
 def test_old_and_new_paths_agree(cfg, golden, name):
     """Each log equals its golden to ``max(1e-12, S * REL_CONSTANTS)``, with S the largest
     change of the log per relative change of the law's gains, measured here (the closed

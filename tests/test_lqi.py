@@ -49,6 +49,7 @@ def _run(cfg, name, offset_v, steps, delay=0, r=0.02):
     return np.array(xs)
 
 
+@pytest.mark.slow
 def test_integral_action_removes_the_offset_that_lqr_keeps(cfg):
     lqr = _run(cfg, "lqr", 0.5, 6000)
     lqi = _run(cfg, "lqi", 0.5, 10000, delay=1)

@@ -122,6 +122,7 @@ CASES = [("ideal", 0.0), ("rig", 0.0), ("ideal", 1.0), ("rig", 0.5)]
 
 @pytest.mark.parametrize("name", ["lqr", "gdi", "agdi"])
 @pytest.mark.parametrize("sensor,delay", CASES)
+@pytest.mark.slow
 def test_margins_agree_with_python_control(cfg, laws, name, sensor, delay):
     loop = M.build_loop(cfg, laws[name], sensor, delay)
     m = M.margins(loop)
@@ -152,6 +153,7 @@ def test_margins_agree_with_python_control(cfg, laws, name, sensor, delay):
 
 @pytest.mark.parametrize("name", ["lqr", "gdi", "agdi"])
 @pytest.mark.parametrize("sensor,delay", CASES + [("rig", 1.0), ("rig", 1.3)])
+@pytest.mark.slow
 def test_closed_loop_poles_are_the_eigenvalues_of_one_simulated_sample(cfg, laws, name, sensor, delay):
     A, keep = M.closed_loop_jacobian(cfg, laws[name], sensor, delay)
     ej = np.linalg.eigvals(A[np.ix_(keep, keep)])
@@ -309,6 +311,7 @@ def shipped():
     return load_config(None)
 
 
+@pytest.mark.slow
 def test_shipped_defaults_meet_the_margin_targets_in_the_rig_loop(shipped):
     """Every shipped controller, rig sensing, one sample of computation delay: the four
     targets of lfjc.studies.margins on the nominal plant; LQR, GDI and AGDI also on 8 plants of the

@@ -38,6 +38,7 @@ def test_sampled_plants_vary_only_the_uncertain_parameters(cfg):
     assert np.array_equal(th[:, others], np.tile(base[others], (5, 1)))
 
 
+@pytest.mark.slow
 def test_results_do_not_depend_on_jobs_or_batch_and_match_single_runs(cfg):
     c = cfg.replace("twin", noise_std=2e-5, quantization=True)
     kw = dict(controllers=("lqr",), reference="sine", runs=7, spread=0.2, seed=2, duration=1.2, progress=False)
@@ -81,6 +82,7 @@ def test_progress_bar_is_plain_text_with_counts():
     assert 1 < len(lines) <= 11 and "\r" not in s.getvalue()
 
 
+@pytest.mark.slow
 def test_cli_writes_tables_figure_and_shows_progress(tmp_path, capsys):
     out = tmp_path / "mc"
     rc = main(["montecarlo", "--out", str(out), "--runs", "4", "--duration", "1", "--controllers", "lqr,agdi",

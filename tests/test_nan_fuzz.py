@@ -74,6 +74,7 @@ def tree(cfg, tmp_path_factory):
 
 
 @pytest.mark.parametrize("precision", ("double", "single"))
+@pytest.mark.slow
 def test_nan_fuzz_of_every_generated_function_under_sanitizers(tree, precision, tmp_path):
     cc = find_cc()
     if cc is None or not _sanitizers_work(cc, tmp_path):
@@ -120,6 +121,7 @@ def _unguarded(law, cfg):
 
 
 @pytest.mark.parametrize("name", CONTROLLERS)
+@pytest.mark.slow
 def test_guard_leaves_every_finite_result_bit_identical(cfg, name, tmp_path):
     """Compiled C of the guarded and of the unguarded law, same inputs: the same bits."""
     from lfjc.codegen.casadi_c import casadi_sources

@@ -19,6 +19,7 @@ def study(tmp_path_factory):
     return out, json.loads((out / "results.json").read_text())
 
 
+@pytest.mark.slow
 def test_counts_follow_from_the_cells(study):
     _, res = study
     rows = res["conditions"]

@@ -93,6 +93,7 @@ TOML_INPUTS = {
 @pytest.mark.parametrize("kind", sorted(TOML_INPUTS))
 @SETTINGS
 @given(value=BAD_VALUES)
+@pytest.mark.slow
 def test_a_bad_value_in_any_toml_input_gives_one_line_exit_2_and_writes_nothing(kind, value, tmp_path_factory,
                                                                                 capsys):
     d = tmp_path_factory.mktemp(kind)
@@ -119,6 +120,7 @@ def test_a_path_of_any_characters_is_echoed_on_one_readable_line(name, tmp_path_
 
 
 @given(st.text(max_size=3000))
+@pytest.mark.slow
 def test_one_line_escapes_control_characters_cuts_long_values_and_is_idempotent(text):
     s = one_line(text)
     assert not re.search(r"[\x00-\x1f\x7f-\x9f\u2028\u2029]", s)
@@ -145,6 +147,7 @@ def test_a_line_feed_in_a_path_and_a_long_number_stay_on_one_line(tmp_path, caps
     (_huge_int(5000), "more than 4300 digits"),
     ("[" * 3000 + "]" * 3000, "nested too deep"),
 ])
+@pytest.mark.slow
 def test_toml_values_that_raised_are_one_line_in_configs_overlays_scenarios_and_gains(tmp_path, capsys, value,
                                                                                       needle):
     for kind, (text, argv) in TOML_INPUTS.items():
@@ -217,6 +220,7 @@ def _zlib_bomb(n_doubles: int) -> bytes:
     return header + struct.pack("<II", 15, len(body)) + body
 
 
+@pytest.mark.slow
 def test_a_mat_zlib_bomb_is_refused_before_it_is_inflated(tmp_path, capsys):
     import tracemalloc
 
@@ -428,7 +432,7 @@ def test_a_disturbance_outside_the_run_is_refused_where_the_run_is_known(tmp_pat
     f.write_text('[scenario]\nname = "late"\n[[disturbance]]\nkind = "cart_force"\nshape = "step"\n'
                  'amplitude = 1.0\ntime = 5000.0\n')
     for argv in (SIM + ["--scenario", f, "--log", tmp_path / "o.csv"],
-                 RUN + ["--scenario", f, "--sensor", "ideal", "--log", tmp_path / "x.csv"],
+                 RUN + ["--scenario", f, "--log", tmp_path / "x.csv"],
                  ["twin-compare", "--scenario", f, "--duration", "2", "--out", tmp_path / "tc"],
                  ["montecarlo", "--scenario", f, "--twin", "none", "--runs", "2", "--out", tmp_path / "mc"]):
         assert not _breaks_promise(argv, tmp_path, capsys), argv[0]
@@ -523,6 +527,7 @@ def _log_text(f):
     ("held_cart", lambda k, c: c[:6] + [repr(3.0 * (k % 2)), "0", "0"], "the voltage varies by 3 V"),
     ("huge", lambda k, c: c[:6] + [repr(1e250 * (k % 2)), repr(1e200 * (k % 2)), "0"], "beyond 10 m"),
 ])
+@pytest.mark.slow
 def test_identify_refuses_a_log_that_identifies_nothing(tmp_path, capfd, name, edit, needle):
     """In a subprocess: IPOPT's and CasADi's warnings are written by C++ to the process's
     stderr, which an in-process capture would not see."""

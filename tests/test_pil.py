@@ -55,6 +55,7 @@ def _itae_xc(r):
 
 @pytest.mark.parametrize("reference", ["square", "sine"])
 @pytest.mark.parametrize("controller", CONTROLLERS)
+@pytest.mark.slow
 def test_double_pil_trajectory_equals_host_simulation(cfg, pil_run, controller, reference):
     res = pil_run(controller, "double", reference)
     host = ClosedLoop(cfg, build_controller(controller, cfg), "ideal").run_refs(res.sim.ref)
@@ -65,6 +66,7 @@ def test_double_pil_trajectory_equals_host_simulation(cfg, pil_run, controller, 
 
 @pytest.mark.parametrize("reference", ["square", "sine"])
 @pytest.mark.parametrize("controller", CONTROLLERS)
+@pytest.mark.slow
 def test_single_pil_itae_close_to_double(pil_run, controller, reference):
     d, s = pil_run(controller, "double", reference), pil_run(controller, "single", reference)
     dev = abs(_itae_xc(s) / _itae_xc(d) - 1.0)

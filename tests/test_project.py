@@ -78,6 +78,7 @@ def test_codegen_refuses_to_write_into_the_installed_package(capsys):
     assert not (pkg / "generated_c").exists()
 
 
+@pytest.mark.slow
 def test_init_writes_a_project_that_is_found_and_up_to_date(tmp_path, capsys):
     d = tmp_path / "proj"
     assert cli.main(["init", str(d)]) == 0

@@ -88,6 +88,7 @@ def test_codegen_out_refuses_a_directory_it_did_not_write(tmp_path_factory, caps
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(files=_user_files)
+@pytest.mark.slow
 def test_a_generated_tree_keeps_the_users_files(tmp_path_factory, capsys, generated, files):
     """Into a tree codegen wrote: its own files are replaced, every other entry is kept as it
     was; where a user file stands in the place of a generated one, the run is refused."""
@@ -145,6 +146,7 @@ def test_out_a_bad_symbolic_link_is_one_line(tmp_path, capsys, command, kind):
     st.sampled_from(["configs", "generated_c", "firmware_harness", "", "configs/tuning", "generated_c/single"]).flatmap(
         lambda top: _name.map(lambda n: f"{top}/{n}" if top else n)),
     st.binary(max_size=32), min_size=1, max_size=6))
+@pytest.mark.slow
 def test_init_force_replaces_only_what_init_writes(tmp_path_factory, files):
     d = tmp_path_factory.mktemp("proj") / "p"
     init_project(d)
@@ -240,6 +242,7 @@ def test_atomic_path_removes_its_file_on_failure(tmp_path):
 # --- trust -----------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("mode", (0o1777, 0o777, 0o775))
+@pytest.mark.slow
 def test_a_cache_others_can_write_is_refused_in_one_line(tmp_path, mode):
     d = tmp_path / "cache"
     d.mkdir()
@@ -267,6 +270,7 @@ def test_a_cache_that_is_a_file_is_one_line(tmp_path):
     assert p.returncode == 2 and p.stderr.count("\n") == 1 and "compile cache" in p.stderr, p.stderr
 
 
+@pytest.mark.slow
 def test_a_project_others_can_write_is_not_used(tmp_path):
     """A project (lfjc.toml) in a world-writable directory: its build files and binaries are
     never used; every command but init says why, in one line."""

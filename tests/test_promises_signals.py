@@ -72,6 +72,7 @@ def _start(project, argv, new_session=False, env=None):
 
 @pytest.mark.parametrize("sig", (signal.SIGQUIT, signal.SIGUSR2, signal.SIGTERM, signal.SIGHUP, signal.SIGINT))
 @pytest.mark.parametrize("to_group", (False, True))
+@pytest.mark.slow
 def test_a_stop_signal_ends_the_run_at_0_V(built_project, tmp_path, sig, to_group):
     log = tmp_path / "run.csv"
     proc = _start(built_project, [*RUN, "--log", str(log)], new_session=True)
@@ -84,6 +85,7 @@ def test_a_stop_signal_ends_the_run_at_0_V(built_project, tmp_path, sig, to_grou
     assert [p.name for p in tmp_path.iterdir() if ".tmp" in p.name] == []
 
 
+@pytest.mark.slow
 def test_a_failure_inside_lfjc_stops_the_harness_first(built_project, tmp_path):
     """An exception in ``lfjc`` while the harness runs (here: raised from its wait loop)."""
     log = tmp_path / "run.csv"
@@ -108,6 +110,7 @@ def test_a_failure_inside_lfjc_stops_the_harness_first(built_project, tmp_path):
 
 
 @pytest.mark.parametrize("bad", ("fifo", "dev_zero", "digits", "nested", "bounds"))
+@pytest.mark.slow
 def test_a_failed_reload_is_a_note_and_the_run_goes_on(built_project, tmp_path, bad):
     gains = tmp_path / "g.toml"
     gains.write_text("\n")  # every gain as the config gives it

@@ -4,6 +4,10 @@ import os
 import re
 from pathlib import Path
 
+import pytest
+
+pytestmark = pytest.mark.docs
+
 DOC = Path(__file__).resolve().parents[1] / "docs" / "python-api.md"
 
 

@@ -8,6 +8,8 @@ import pytest
 from lfjc.studies.compare import run_compare
 from lfjc.core.config import PROJECT_ROOT
 
+pytestmark = pytest.mark.docs
+
 
 def _readme_row(label):
     text = (PROJECT_ROOT / "README.md").read_text()

@@ -110,6 +110,7 @@ def test_run_on_the_rig_requires_a_calibration(tmp_path, capsys, monkeypatch):
 
 
 @needs_build
+@pytest.mark.slow
 def test_rig_check_passes_on_a_correct_rig(double, tmp_path, capsys):
     out = tmp_path / "report.json"
     assert main(["rig", "check", "--out", str(out), "--harness", str(double)]) == 0
@@ -124,6 +125,7 @@ def test_rig_check_passes_on_a_correct_rig(double, tmp_path, capsys):
                                            ("joint_sign=-1", "joint_encoder_sign"),
                                            ("motor_sign=-1", "motor_sign"),
                                            ("scale=0.25", "cart_scale"), ("scale=4", "cart_scale")])
+@pytest.mark.slow
 def test_rig_check_catches_each_misconfiguration(double, tmp_path, capsys, monkeypatch, wiring, check):
     monkeypatch.setenv("LFJC_HIL_TEST_DOUBLE_RIG", wiring)
     out = tmp_path / "report.json"
@@ -154,6 +156,7 @@ def test_rig_home_writes_a_calibration_a_run_accepts(double, tmp_path, capsys, m
 
 
 @needs_build
+@pytest.mark.slow
 def test_vendor_headers_are_system_includes(tmp_path):
     """lfjc_fw builds against an SDK whose headers break -pedantic (the HIL test double's
     headers plus a stray ';'): they are included as SYSTEM, so -Werror does not apply."""
@@ -192,6 +195,7 @@ def test_vendor_headers_are_system_includes(tmp_path):
 
 
 @needs_build
+@pytest.mark.slow
 def test_rig_home_at_the_end_stop(double, tmp_path, capsys, monkeypatch):
     monkeypatch.setenv("LFJC_HIL_TEST_DOUBLE_RIG", "end_stop=0.3,start_counts=1000:2000")
     cal = tmp_path / "cal.json"
@@ -210,6 +214,7 @@ def test_rig_home_at_the_end_stop(double, tmp_path, capsys, monkeypatch):
 
 
 @needs_build
+@pytest.mark.slow
 def test_rig_out_is_a_directory_like_every_other_command(double, tmp_path, capsys, monkeypatch):
     monkeypatch.setenv("LFJC_HIL_TEST_DOUBLE_RIG", "start_counts=11:22")
     out = tmp_path / "bringup"  # created

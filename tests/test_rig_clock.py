@@ -127,6 +127,7 @@ def test_io_mode_is_checked(default_text):
 
 @needs_build
 @pytest.mark.parametrize("wiring, failed", [("", None), ("motor_sign=-1", "motor_sign"), ("scale=0.25", "cart_scale")])
+@pytest.mark.slow
 def test_rig_check_on_the_board_clock(double, tmp_path, default_text, capsys, monkeypatch, wiring, failed):  # noqa: F811
     """The bring-up check runs in board_clocked mode too (its host pacing locks to the
     board's samples) and still names a misconfiguration."""

@@ -27,6 +27,7 @@ def _one_line_error(capsys, argv):
 
 
 @pytest.mark.parametrize("name", ["lqr", "gdi", "agdi"])
+@pytest.mark.slow
 def test_symbolic_modulus_equals_lfjc_margins(cfg, name):
     """|1 + L| and |2 + L| of the CasADi expression, at gains away from the config's (the
     shape factors change every tuned gain), equal build_loop's frequency response of the
@@ -82,6 +83,7 @@ def test_unstable_start_is_rejected():
         robust_tune(load_config(PREVIOUS), "gdi", n=1, max_iter=1, duration=0.2, backend="vm")
 
 
+@pytest.mark.slow
 def test_start_and_result_missing_the_targets_is_infeasible(cfg):
     """A stable start with too little margin (LQR at 2x the bandwidth) and no iteration left
     to fix it: reported, not written."""
@@ -113,6 +115,7 @@ def test_cli_bad_input_is_one_line(tmp_path, capsys):
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_cli_writes_the_tuned_config(tmp_path, capsys):
     out = tmp_path / "t.toml"
     rc = main(["tune", "--controller", "lqr", "--margin-constraints", "--robust", "1", "--duration", "0.3",

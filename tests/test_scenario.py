@@ -107,6 +107,7 @@ def test_delay_one_equals_the_twin_computation_delay():
 
 
 @pytest.mark.parametrize("delay", [1.0, 2.0])
+@pytest.mark.slow
 def test_integer_delay_applies_each_command_that_many_samples_late(cfg, lqr, delay):
     r = TwinLoop(cfg, lqr, scenario=Scenario("d", delay=delay)).run("sine", 1.0)
     m = int(delay)
@@ -115,6 +116,7 @@ def test_integer_delay_applies_each_command_that_many_samples_late(cfg, lqr, del
     assert np.max(np.abs(r.u[m:] - c)) <= 1e-12
 
 
+@pytest.mark.slow
 def test_fractional_delay_splits_the_step_at_the_switch(cfg, lqr):
     """One sample with delay f: the held command c_{k-1} for f T_s, then c_k: the model's RK4
     over the two sub-intervals; f -> 0 and f -> 1 approach delays 0 and 1."""
@@ -140,6 +142,7 @@ def test_fractional_delay_splits_the_step_at_the_switch(cfg, lqr):
     assert 1e-6 < mid < np.max(np.abs(runs[1.0].x - runs[0.0].x))
 
 
+@pytest.mark.slow
 def test_cart_force_step_offset_is_the_hand_computation_for_lqr(cfg, lqr):
     """LQR has no integral action: a constant force F on the cart at rest is balanced by the
     motor, u = -F / force_per_volt, and u = -(K_xc + K_xjc) X with x_c = x_jc = X (spring
@@ -224,6 +227,7 @@ def test_simulated_log_records_the_scenario(tmp_path, capsys):
                  "--scenario", str(f), "--out", str(out)]) == 2
 
 
+@pytest.mark.slow
 def test_twin_compare_and_montecarlo_take_a_scenario(tmp_path, cfg):
     rig = str(SCENARIO_DIR / "rig.toml")
     a, b = tmp_path / "a", tmp_path / "b"
@@ -256,6 +260,7 @@ def test_differentiable_twin_takes_a_scenario(cfg, lqr):
     assert param_vector(cfg).size == 13
 
 
+@pytest.mark.slow
 def test_tuner_takes_a_plant_scenario(tmp_path, capsys):
     out = tmp_path / "tuned.toml"
     f = str(SCENARIO_DIR / "delay_half.toml")

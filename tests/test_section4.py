@@ -291,6 +291,7 @@ def test_section4_check_holds_for_the_law(law_s4, name):
     assert not failures, "; ".join(failures)
 
 
+@pytest.mark.slow
 def test_every_mutation_fails_a_check(cfg):
     assert set(CAUGHT) == set(MUTATIONS), "every mutation of the law needs a row in CAUGHT"
     seen = {}

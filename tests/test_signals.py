@@ -97,6 +97,7 @@ def _check_clean_stop(proc, log: Path, sig: signal.Signals, min_rows: int):
     (signal.SIGINT, "group"),    # a Ctrl-C in a terminal: lfjc and the harness both get it
     (signal.SIGTERM, "group"),
 ], ids=lambda v: v.name if isinstance(v, signal.Signals) else v)
+@pytest.mark.slow
 def test_signal_to_lfjc_run_stops_the_harness_cleanly(built, tmp_path, sig, target):
     log = tmp_path / "run.csv"
     proc = _start_run(built, log, "30")
@@ -110,6 +111,7 @@ def test_signal_to_lfjc_run_stops_the_harness_cleanly(built, tmp_path, sig, targ
     assert side["steps"] < 30000  # stopped early, not run to the end
 
 
+@pytest.mark.slow
 def test_long_paced_run_interrupted_keeps_its_rows(built, tmp_path):
     """A paced run of 10 minutes, stopped once 1,000 rows (about 1 s) have reached the disk:
     every one of them is in the final log."""
@@ -120,6 +122,7 @@ def test_long_paced_run_interrupted_keeps_its_rows(built, tmp_path):
     _check_clean_stop(proc, log, signal.SIGTERM, min_rows=1000)
 
 
+@pytest.mark.slow
 def test_long_unpaced_run_interrupted_keeps_its_rows(built, tmp_path):
     """An unpaced run of an hour (3.6e6 samples, a log of ~2 GB), stopped after more rows
     than the harness's ring holds."""
@@ -174,6 +177,7 @@ def _run_in_child(fw: Path, log: Path, grace: float | None) -> subprocess.Popen:
                             start_new_session=True)
 
 
+@pytest.mark.slow
 def test_slow_clean_stop_is_waited_for_not_killed(tmp_path):
     """Python's subprocess.run kills its child 0.25 s after a Ctrl-C; a harness that needs
     1.5 s to finish its log after the signal must still finish it."""
@@ -236,6 +240,7 @@ def _qemu_with_cwd_under(d: Path) -> list[int]:
 @pytest.mark.parametrize("sig,target", [(signal.SIGTERM, "lfjc"), (signal.SIGINT, "group"),
                                         (signal.SIGHUP, "lfjc")],
                          ids=lambda v: v.name if isinstance(v, signal.Signals) else v)
+@pytest.mark.slow
 def test_signal_to_lfjc_pil_stops_qemu_and_writes_nothing(project_root, pil_images, tmp_path, sig, target):
     """In the session's project, whose PIL images are built (conftest.py): ``lfjc pil`` finds
     them up to date and the run starts at once."""

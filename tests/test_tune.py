@@ -40,6 +40,7 @@ def test_tune_lqr_improves_cost_and_writes_loadable_config(tmp_path, capsys):
     assert pb0 / 10 * (1 - 1e-9) <= pb <= pb0 * 10 * (1 + 1e-9) and vb0 / 10 * (1 - 1e-9) <= vb <= vb0 * 10 * (1 + 1e-9)
 
 
+@pytest.mark.slow
 def test_tune_two_loop_maps_every_tuned_gain_to_its_config_key(cfg):
     r = tune(cfg, "gdi", "sine", duration=0.3, max_iter=3)
     tuned_cfg = parse_config(r.config_text, "<tuned>")
@@ -67,6 +68,7 @@ def test_bad_bounds_are_one_line_errors(tmp_path, capsys):
     assert not (tmp_path / "t.toml").exists()
 
 
+@pytest.mark.slow
 def test_infeasible_start_is_a_one_line_error(tmp_path, capsys):
     out = str(tmp_path / "t.toml")
     err = _one_line_error(capsys, ["tune", "--controller", "lqr", "--scenario", "sine", "--duration",
@@ -75,6 +77,7 @@ def test_infeasible_start_is_a_one_line_error(tmp_path, capsys):
     assert not (tmp_path / "t.toml").exists()
 
 
+@pytest.mark.slow
 def test_unstable_start_is_rejected(cfg):
     bad = cfg.replace("two_loop", c1=5000.0)  # inner loop far beyond what 1 kHz sampling supports
     from lfjc.sim.diffsim import spectral_radius
@@ -95,6 +98,7 @@ def test_robust_plants_are_seeded_and_inside_the_box(cfg):
             np.testing.assert_array_equal(ratio[i], 1.0, err_msg=n)
 
 
+@pytest.mark.slow
 def test_robust_tune_runs_and_reports_the_mean(cfg):
     r = tune(cfg, "lqr", "sine", robust=2, duration=0.3, max_iter=5)
     assert r.settings["robust"] == 2 and np.isfinite(r.cost) and r.cost < r.cost0, (r.cost, r.cost0)
@@ -110,6 +114,7 @@ def test_sensitivity_json_is_ranked_and_covers_gains_and_plant(capsys):
     assert keys == sorted(keys, reverse=True)
 
 
+@pytest.mark.slow
 def test_tuned_compare_takes_each_controller_from_its_own_config(tmp_path, capsys, cfg):
     from lfjc.core.config import DEFAULT_CONFIG
     slow = tmp_path / "lqr.toml"
@@ -127,6 +132,7 @@ def test_tuned_compare_takes_each_controller_from_its_own_config(tmp_path, capsy
     assert (tmp_path / "cmp" / "tuned_compare.md").read_text().startswith("T = 0.3 s")
 
 
+@pytest.mark.slow
 def test_margin_line_search_stops_at_the_edge_of_the_targets():
     """The bandwidth scale found meets every margin target on every plant and 0.5 % more
     does not (the bisection's 0.1 % width plus rounding), for the LQR on 2 sampled plants."""

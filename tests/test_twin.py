@@ -161,6 +161,7 @@ def test_twin_overlay_merges_and_validates(cfg, tmp_path):
         apply_twin_overlay(cfg, p)
 
 
+@pytest.mark.slow
 def test_twin_compare_writes_tables_beside_the_paper(tmp_path, capsys):
     out = tmp_path / "tc"
     assert main(["twin-compare", "--out", str(out), "--duration", "2"]) == 0

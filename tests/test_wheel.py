@@ -105,6 +105,7 @@ def _env():
     return {k: v for k, v in os.environ.items() if k not in drop}
 
 
+@pytest.mark.slow
 def test_the_wheel_works_outside_the_checkout(installed, tmp_path):
     lfjc_exe, site = installed
     assert CHECKOUT not in tmp_path.resolve().parents
