@@ -32,6 +32,7 @@ from pathlib import Path
 import casadi as ca
 
 from lfjc.core import log_schema
+from lfjc.core.config import gain_rules
 from lfjc.codegen import wrappers
 from lfjc.codegen.casadi_c import CASADI_OPTIONS, casadi_sources
 from lfjc.codegen.cmake import cmake_files
@@ -115,7 +116,8 @@ def _tree_for(cfg, laws, groups, real: str, hashes=None) -> dict[str, str]:
     files["lfjc_scenario.h"] = wrappers.scenario_header()
     files["lfjc_scenario.c"] = wrappers.scenario_source()
     for law in laws:
-        files[f"lfjc_{law.name}.h"] = wrappers.controller_header(law, real, (hashes or {}).get(law.name))
+        files[f"lfjc_{law.name}.h"] = wrappers.controller_header(law, real, (hashes or {}).get(law.name),
+                                                                 gain_rules(cfg, law.param_names))
         files[f"lfjc_{law.name}.c"] = wrappers.controller_source(law)
     return files
 

@@ -467,9 +467,43 @@ int lfjc_disturbance_shape(int shape, lfjc_real t, lfjc_real amplitude, lfjc_rea
 
 # --- controllers -------------------------------------------------------------------------
 
-def controller_header(law, real: str, structure_sha256: str | None = None) -> str:
+RULE_BOUNDED, RULE_LO_OPEN, RULE_HI_OPEN = 1, 2, 4  # bits of LFJC_<LAW>_P_RULE_FLAGS
+
+
+def _pairs(pairs) -> str:
+    """A C initialiser of index pairs (one unused pair when there is none: no empty arrays)."""
+    return "{ " + ", ".join(f"{{ {i}, {j} }}" for i, j in (pairs or ((0, 0),))) + " }"
+
+
+def gain_rules_block(N: str, rules) -> str:
+    """The config's rules for the gains (:func:`lfjc.core.config.gain_rules`) as constants of
+    ``lfjc_<law>.h``: intervals as doubles (the harness checks a gains file's values as read,
+    before they become lfjc_real), flags, and index pairs."""
+    flags = [(RULE_BOUNDED if b else 0) | (RULE_LO_OPEN if b and lo else 0) | (RULE_HI_OPEN if b and hi else 0)
+             for b, lo, hi in zip(rules.bounded, rules.lo_open, rules.hi_open)]
+    rows = ", ".join(str(f) for f in flags)
+    return f"""
+/* The config's rules for these gains (lfjc.core.config.gain_rules), which the harness checks
+ * a gains file against before it uses the gains: gain i with flag bit 1 (bounded) lies in
+ * [LFJC_{N}_P_LO[i], LFJC_{N}_P_HI[i]], the low end excluded with bit 2, the high end with
+ * bit 4; a gain without bit 1 has no interval in the config (a state-feedback gain, which
+ * lfjc run --gains checks against its design model instead). Each LFJC_{N}_P_ORDERED pair
+ * (i, j) requires p[i] <= p[j]; each LFJC_{N}_P_SQUARED pair (i, j) requires
+ * p[j] = p[i]^2 / 4 (damping = "critical"). The first N pairs of each list are used. */
+#define LFJC_{N}_P_RULE_FLAGS {{ {rows} }}
+#define LFJC_{N}_P_LO {_initialiser(rules.lo, "double")}
+#define LFJC_{N}_P_HI {_initialiser(rules.hi, "double")}
+#define LFJC_{N}_P_NORDERED {len(rules.ordered)}
+#define LFJC_{N}_P_ORDERED {_pairs(rules.ordered)}
+#define LFJC_{N}_P_NSQUARED {len(rules.squared_quarter)}
+#define LFJC_{N}_P_SQUARED {_pairs(rules.squared_quarter)}
+"""
+
+
+def controller_header(law, real: str, structure_sha256: str | None = None, rules=None) -> str:
     n, N = law.name, law.name.upper()
     nd = len(law.diag_names)
+    rules_block = "" if rules is None else gain_rules_block(N, rules)
     structure = "" if structure_sha256 is None else f"""
 /* Structure of the runtime-gain functions: SHA-256 of the gain names and of
  * lfjc_{n}_p_casadi.c (unchanged by a gain edit). Gains made for another structure must be
@@ -496,7 +530,7 @@ extern "C" {{
 /* The config's gains (those baked into lfjc_{n}_init/_step), initialiser for
  * lfjc_real[LFJC_{N}_NP]. */
 #define LFJC_{N}_P_DEFAULT {_initialiser(law.p, real)}
-{structure}
+{rules_block}{structure}
 typedef struct {{ lfjc_real z[LFJC_{N}_NZ]; }} lfjc_{n}_state;
 
 extern const char *const lfjc_{n}_diag_names[LFJC_{N}_NDIAG];

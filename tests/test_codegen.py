@@ -110,9 +110,14 @@ def test_single_precision_source_has_only_float_literals_and_float_math(tree):
     for rel, data in tree.items():
         if not rel.startswith("single/") or not rel.endswith((".c", ".h")):
             continue
+        in_bounds = False
         for i, line in enumerate(data.decode().splitlines(), 1):
             if line.lstrip().startswith(("/*", "*")):
                 continue
+            if re.match(r"#define LFJC_\w+_P_(LO|HI) ", line) or (in_bounds and line.startswith("    ")):
+                in_bounds = line.rstrip().endswith("\\")  # the gain rules' intervals: double on purpose
+                continue  # (checked in double by the harness, before the gains become lfjc_real)
+            in_bounds = False
             assert not double_literal.search(line), f"{rel}:{i}: double literal in {line.strip()!r}"
             assert not double_call.search(line), f"{rel}:{i}: double math call in {line.strip()!r}"
 

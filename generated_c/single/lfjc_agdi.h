@@ -30,6 +30,39 @@ extern "C" {
     1.0f, 0.0f, 0.0f, 2.5141f, \
     6.3813f }
 
+/* The config's rules for these gains (lfjc.core.config.gain_rules), which the harness checks
+ * a gains file against before it uses the gains: gain i with flag bit 1 (bounded) lies in
+ * [LFJC_AGDI_P_LO[i], LFJC_AGDI_P_HI[i]], the low end excluded with bit 2, the high end with
+ * bit 4; a gain without bit 1 has no interval in the config (a state-feedback gain, which
+ * lfjc run --gains checks against its design model instead). Each LFJC_AGDI_P_ORDERED pair
+ * (i, j) requires p[i] <= p[j]; each LFJC_AGDI_P_SQUARED pair (i, j) requires
+ * p[j] = p[i]^2 / 4 (damping = "critical"). The first N pairs of each list are used. */
+#define LFJC_AGDI_P_RULE_FLAGS { 3, 3, 3, 3, 1, 1, 1, 1, 3, 1, 3, 1, 1, 3, 3, 3, 3, 3, 7, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 3, 3 }
+#define LFJC_AGDI_P_LO { \
+    0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.001, 0.001, 0.0, \
+    0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 1e-09, \
+    1e-09, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0, 0.0, 0.0, \
+    0.0 }
+#define LFJC_AGDI_P_HI { \
+    100000.0, 10000000000.0, 100000.0, 10000000000.0, \
+    1000.0, 10000.0, 10000.0, 1000000.0, \
+    1000000.0, 1000000.0, 100000000.0, 1000.0, \
+    10.0, 100000.0, 100.0, 100.0, \
+    10000.0, 10000000.0, 5.0, 100.0, \
+    100.0, 10000.0, 10000.0, 10000.0, \
+    10000.0, 10000.0, 10000.0, 1000000.0, \
+    1000000.0, 1000.0, 1000.0, 1000.0, \
+    1000.0 }
+#define LFJC_AGDI_P_NORDERED 2
+#define LFJC_AGDI_P_ORDERED { { 29, 31 }, { 30, 32 } }
+#define LFJC_AGDI_P_NSQUARED 2
+#define LFJC_AGDI_P_SQUARED { { 0, 1 }, { 2, 3 } }
+
 /* Structure of the runtime-gain functions: SHA-256 of the gain names and of
  * lfjc_agdi_p_casadi.c (unchanged by a gain edit). Gains made for another structure must be
  * refused. */

@@ -23,6 +23,25 @@ extern "C" {
     1802.8904f, -278.20618f, 38.28436f, 32.43835f, \
     954.0879f, 0.09255533f }
 
+/* The config's rules for these gains (lfjc.core.config.gain_rules), which the harness checks
+ * a gains file against before it uses the gains: gain i with flag bit 1 (bounded) lies in
+ * [LFJC_LQI_P_LO[i], LFJC_LQI_P_HI[i]], the low end excluded with bit 2, the high end with
+ * bit 4; a gain without bit 1 has no interval in the config (a state-feedback gain, which
+ * lfjc run --gains checks against its design model instead). Each LFJC_LQI_P_ORDERED pair
+ * (i, j) requires p[i] <= p[j]; each LFJC_LQI_P_SQUARED pair (i, j) requires
+ * p[j] = p[i]^2 / 4 (damping = "critical"). The first N pairs of each list are used. */
+#define LFJC_LQI_P_RULE_FLAGS { 0, 0, 0, 0, 0, 0 }
+#define LFJC_LQI_P_LO { \
+    0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0 }
+#define LFJC_LQI_P_HI { \
+    0.0, 0.0, 0.0, 0.0, \
+    0.0, 0.0 }
+#define LFJC_LQI_P_NORDERED 0
+#define LFJC_LQI_P_ORDERED { { 0, 0 } }
+#define LFJC_LQI_P_NSQUARED 0
+#define LFJC_LQI_P_SQUARED { { 0, 0 } }
+
 /* Structure of the runtime-gain functions: SHA-256 of the gain names and of
  * lfjc_lqi_p_casadi.c (unchanged by a gain edit). Gains made for another structure must be
  * refused. */

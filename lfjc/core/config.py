@@ -49,9 +49,14 @@ def _any(v):
     return None
 
 
-def num(unit: str, check=_any, doc: str = ""):
-    """A float field with a unit and a check."""
-    return field(metadata={"unit": unit, "check": check, "doc": doc})
+def num(unit: str, check=_any, doc: str = "", interval: tuple | None = None):
+    """A float field with a unit and a check; ``interval`` ``(lo, hi, lo_open, hi_open)``: the
+    set the check accepts when it is an interval (emitted into the generated C, where the
+    harness checks a reloaded gain against it: :func:`gain_rules`)."""
+    meta = {"unit": unit, "check": check, "doc": doc}
+    if interval is not None:
+        meta["interval"] = interval
+    return field(metadata=meta)
 
 
 def choice(*options: str, doc: str = ""):
@@ -84,12 +89,12 @@ def _range(unit: str, lo: float, hi: float, why: str, lo_open: bool = False):
 def bounded(unit: str, lo: float, hi: float, why: str, doc: str = "", lo_open: bool = False):
     """A float field with a unit, physical bounds and the reason for them."""
     return field(metadata={"unit": unit, "check": _range(unit, lo, hi, why, lo_open), "doc": doc,
-                           "bounds": (lo, hi, lo_open)})
+                           "bounds": (lo, hi, lo_open), "interval": (lo, hi, lo_open, False)})
 
 
 def bounded_int(unit: str, lo: int, hi: int, why: str, doc: str = ""):
     return field(metadata={"unit": unit, "check": _range(unit, lo, hi, why), "doc": doc,
-                           "bounds": (lo, hi, False)})
+                           "bounds": (lo, hi, False), "interval": (lo, hi, False, False)})
 
 
 # Run budgets (project choices, measured on a 2-core machine: `lfjc simulate --duration 100`
@@ -348,7 +353,8 @@ class TwoLoopGains:
     prefilter_jerk: float = bounded("m/s^3", 0.0, 1e7, "a limit > 0; the cart never reaches 1e7 m/s^3",
                                     "governed prefilter: limit of the r_f''' set-point", lo_open=True)
     prefilter_position_factor: float = num("-", _hurwitz_kappa,
-                                           "governed prefilter: braking-curve slope at r, in a/4")
+                                           "governed prefilter: braking-curve slope at r, in a/4",
+                                           interval=(0.0, 5.0, True, True))
 
 
 @dataclass(frozen=True)
@@ -416,9 +422,12 @@ class AGDIGains:
     plestan_max_i: float = bounded("m/s^2", 0.0, 1e4, "a gain > 0, at most 400x the cart's top acceleration",
                                    "plestan: projection bound of K_i", lo_open=True)
 
+    # (lo, hi): lo <= hi (the initial adaptive gain within its projection bound)
+    ORDERED: typing.ClassVar[tuple] = (("C_hat0_o", "C_hat_max_o"), ("C_hat0_i", "C_hat_max_i"),
+                                       ("plestan_floor_o", "plestan_max_o"), ("plestan_floor_i", "plestan_max_i"))
+
     def validate(self):
-        for lo, hi in (("C_hat0_o", "C_hat_max_o"), ("C_hat0_i", "C_hat_max_i"),
-                       ("plestan_floor_o", "plestan_max_o"), ("plestan_floor_i", "plestan_max_i")):
+        for lo, hi in self.ORDERED:
             if getattr(self, lo) > getattr(self, hi):
                 return (lo, f"must not exceed {hi} = {getattr(self, hi)!r}, got {getattr(self, lo)!r}")
         return None
@@ -909,6 +918,80 @@ def _one_line(exc) -> str:
 
 
 MAX_CONFIG_BYTES = 1 << 20  # 1 MiB: the default config is 9 kB
+
+
+@dataclass(frozen=True)
+class GainRules:
+    """What the config requires of a law's gains, by gain index (``names``: the law's
+    ``param_names``): the interval of the gain's config key (``lo``, ``hi``, ``lo_open``,
+    ``hi_open``; ``bounded`` False for a gain that is no config key, such as the LQR and LQI
+    state-feedback gains computed from the Bryson budgets), the pairs ``(i, j)`` with
+    ``p[i] <= p[j]`` required (``AGDIGains.ORDERED``), and the pairs ``(i, j)`` with ``p[j] =
+    p[i]^2 / 4`` required (``[two_loop] damping = "critical"``: :func:`critically_damped`).
+    The generated C carries them (``LFJC_<LAW>_P_LO`` ...), and the harness checks a gains
+    file against them; ``lfjc run --gains`` checks the TOML with the config's own validation
+    first, which also holds the rules no interval states (the state-feedback gains must
+    stabilize their design model: ``lfjc.hardware.harness.gains_problem``)."""
+
+    names: tuple
+    bounded: tuple
+    lo: tuple
+    hi: tuple
+    lo_open: tuple
+    hi_open: tuple
+    ordered: tuple
+    squared_quarter: tuple
+
+
+def gain_rules(cfg: Config, names) -> GainRules:
+    """:class:`GainRules` of the gains ``names`` under ``cfg`` (a gain is the config key of the
+    same name in the first section that has one)."""
+    names = tuple(names)
+    fields_by_name = {}
+    for sec in cfg.sections.values():
+        for f in dataclasses.fields(sec):
+            fields_by_name.setdefault(f.name, f)
+    rows = []
+    for n in names:
+        iv = fields_by_name[n].metadata.get("interval") if n in fields_by_name else None
+        rows.append((True, *map(float, iv[:2]), bool(iv[2]), bool(iv[3])) if iv is not None
+                    else (False, 0.0, 0.0, False, False))
+    index = {n: i for i, n in enumerate(names)}
+    ordered = tuple((index[a], index[b]) for a, b in AGDIGains.ORDERED if a in index and b in index)
+    derived = TwoLoopGains.DERIVED.get(getattr(cfg.sections.get("two_loop"), "damping", None), {})
+    squared = tuple((index[src], index[dst]) for dst, (src, rule) in derived.items()
+                    if rule is critically_damped and src in index and dst in index)
+    cols = list(zip(*rows)) if rows else [(), (), (), (), ()]
+    return GainRules(names, *map(tuple, cols), ordered, squared)
+
+
+SQUARED_RTOL = 1e-12  # p[j] = p[i]^2 / 4 to this relative tolerance (a file's decimal rounding)
+
+
+def gain_rules_problem(rules: GainRules, values) -> str | None:
+    """Why the gains ``values`` (one per name of ``rules``) break ``rules``, or ``None``: the
+    check ``firmware_harness/src/gains.c`` makes of a gains file, in the same order (every
+    gain finite, every gain in its interval, the ordered pairs, the squared pairs), with the
+    same first broken rule (tests/test_gain_rules.py runs both on the same files)."""
+    v = [float(x) for x in values]
+    for i, name in enumerate(rules.names):  # every gain finite first (the file's parse)
+        if not math.isfinite(v[i]):
+            return f"{name} = {v[i]!r}: not a finite number"
+    for i, name in enumerate(rules.names):
+        if not rules.bounded[i]:
+            continue
+        lo, hi = rules.lo[i], rules.hi[i]
+        if v[i] < lo or (rules.lo_open[i] and v[i] == lo) or v[i] > hi or (rules.hi_open[i] and v[i] == hi):
+            return (f"{name} = {v[i]!r}: outside {'(' if rules.lo_open[i] else '['}{lo!r}, {hi!r}"
+                    f"{')' if rules.hi_open[i] else ']'}, the config's bounds")
+    for i, j in rules.ordered:
+        if v[i] > v[j]:
+            return f"{rules.names[i]} = {v[i]!r}: must not exceed {rules.names[j]} = {v[j]!r}"
+    for i, j in rules.squared_quarter:
+        if abs(v[j] - v[i] * v[i] / 4) > SQUARED_RTOL * abs(v[j]):
+            return (f"{rules.names[j]} = {v[j]!r}: must be {rules.names[i]}^2/4 = {v[i] * v[i] / 4!r} "
+                    f"(damping = \"critical\")")
+    return None
 
 
 def load_config(path: str | Path | None = None) -> Config:

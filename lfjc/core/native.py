@@ -136,6 +136,12 @@ class NativeFunction:
             raise RuntimeError(f"{self.name}: evaluation failed")
 
 
+# -O3: the simulator's chunk loops (mapaccum over 1000 samples) run 1.1-2x faster than at -O2
+# (benchmarks/bench_sim.py); no -ffast-math and no -march, so the results are the IEEE ones of
+# -O2, bit for bit (x86-64's baseline has no FMA to contract into). Part of the cache key.
+CFLAGS = ("-O3", "-std=c99", "-ffp-contract=off")
+
+
 def _compiler():
     return shutil.which(os.environ.get("CC", "gcc")) or shutil.which("cc")
 
@@ -151,7 +157,7 @@ def compile_function(fn: ca.Function, also=(), suffix: str = "") -> Path:
             cg.add(f)
         cg.generate(tmp + os.sep)
         src = Path(tmp, f"{name}.c").read_text()
-    key = hashlib.sha256((src + ca.__version__).encode()).hexdigest()[:20]
+    key = hashlib.sha256((src + ca.__version__ + " ".join(CFLAGS)).encode()).hexdigest()[:20]
     d = private_dir(cache_dir())
     stem = f"{name}{suffix}_{key}"
     so = d / f"{stem}.so"
@@ -160,7 +166,7 @@ def compile_function(fn: ca.Function, also=(), suffix: str = "") -> Path:
         # library's bytes (its FILE symbol included) do not depend on the process.
         with tempfile.TemporaryDirectory(dir=d, prefix=".build-") as work:
             Path(work, f"{stem}.c").write_text(src)
-            subprocess.run([_compiler(), "-O2", "-std=c99", "-fPIC", "-shared", f"{stem}.c", "-o", "lib.so",
+            subprocess.run([_compiler(), *CFLAGS, "-fPIC", "-shared", f"{stem}.c", "-o", "lib.so",
                             "-lm"], check=True, capture_output=True, cwd=work)
             store(Path(work, "lib.so"), so)
     return so
