@@ -34,8 +34,9 @@ IMAGES = ("lfjc_stm32f4", "lfjc_stm32f4_pwm", "lfjc_stm32f4_gains", "lfjc_stm32f
 
 
 @pytest.fixture(scope="module")
-def build(tmp_path_factory):
-    return board.build_images(tmp_path_factory.mktemp("stm32f4"))
+def build(stm32_images):
+    """The session's STM32F4 images (conftest.py)."""
+    return stm32_images
 
 
 @pytest.fixture(scope="module")
@@ -58,6 +59,7 @@ def _last_write(record):
     return code, flags
 
 
+@pytest.mark.slow
 def test_images_fit_the_board_and_start_in_flash(build):
     for name in IMAGES:
         elf = build / f"{name}.elf"
@@ -69,6 +71,7 @@ def test_images_fit_the_board_and_start_in_flash(build):
         assert reset & 1 and 0x08000000 <= reset < 0x08080000, hex(reset)  # Thumb, in flash
 
 
+@pytest.mark.slow
 def test_ten_seconds_at_1khz_zero_missed_and_host_harness_itae(build, host_single, tmp_path, capsys):
     log = tmp_path / "board.csv"
     with _emulation(build) as emu:
@@ -114,6 +117,7 @@ def test_stop_command_ends_the_run_at_the_zero_volt_code(build):
     assert _last_write(record) == (ZERO, board.CART_OUT_FINAL)
 
 
+@pytest.mark.slow
 def test_a_silent_cart_times_out_and_the_output_goes_to_zero_volts(build, tmp_path):
     """The host stops answering after sample 300: the next interrupt finds no frame."""
     with _emulation(build, mute_at=300) as emu:
@@ -133,6 +137,7 @@ def test_a_silent_cart_times_out_and_the_output_goes_to_zero_volts(build, tmp_pa
     assert "had not arrived" in side["detail"]
 
 
+@pytest.mark.slow
 def test_a_non_finite_measurement_stops_at_the_zero_volt_code(build):
     with _emulation(build, nan_at=200) as emu:
         try:
@@ -166,6 +171,7 @@ def _itae(res):
     return compute_metrics(t, v[:, 0], v[:, 1], v[:, 2], v[:, 5])["itae_xc"]
 
 
+@pytest.mark.slow
 def test_runtime_gains_image_runs_the_p_functions_and_takes_gain_commands(build):
     """Default gains reproduce the baked law's run; a changed gain changes it."""
     runs = {}
@@ -220,3 +226,154 @@ def test_serial_usage_errors_write_nothing(tmp_path, capsys, extra, what):
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and what in err[0], err
     assert list(tmp_path.iterdir()) == []
+
+
+# ---- every law of lfjc.derive.CONTROLLERS runs itself, on both images ------------------------
+N_LAW = 300            # samples a law: 0.3 s, the 2 Hz square's step at k = 0 and its switch at k = 250
+EMU_IMAGES = {"fixed": board.EMU_IMAGE, "runtime": "lfjc_stm32f4_emu_gains"}
+
+
+@pytest.fixture(scope="module")
+def single_lib(tmp_path_factory):
+    """generated_c/single compiled for the host: the generated API called by its names
+    (lfjc_<law>_init/_step/_init_p/_step_p), not through the firmware's controller table."""
+    from lfjc.codegen.build import GeneratedLib, compile_tree
+    so = compile_tree(GENERATED_DIR / "single", tmp_path_factory.mktemp("single") / "lfjc_single.so")
+    return GeneratedLib(so, "float")
+
+
+def _p_default(law):
+    """LFJC_<LAW>_P_DEFAULT of generated_c/single/lfjc_<law>.h: the gains the runtime-gain
+    image starts a law with."""
+    import re
+    import numpy as np
+    text = (GENERATED_DIR / "single" / f"lfjc_{law}.h").read_text()
+    m = re.search(r"#define LFJC_%s_P_DEFAULT \{(.*?)\}" % law.upper(), text, re.S)
+    return np.array([float(v.strip().rstrip("f")) for v in m.group(1).replace("\\", " ").split(",")], np.float32)
+
+
+def _replay(lib, law, rows, p=None):
+    """u and diag of the generated law on the host, fed the board's logged measurements and
+    reference sample by sample (square reference: its derivatives are 0), initialised at
+    k = 0 with zero velocities as fw.c does; ``p`` given: the _p functions with those gains."""
+    import numpy as np
+    nd = len(board.diag_names(law))
+    v = np.array([vals for _, vals in rows], np.float32)
+    y, r = v[:, 1:5], np.zeros((len(rows), 5), np.float32)
+    r[:, 0] = v[:, 0]
+    pp = None if p is None else p[None, :]
+    y0 = y[:1].copy()
+    y0[:, 2:] = 0
+    z = lib.init_batch(law, y0, r[:1], pp)
+    us, ds = np.zeros(len(rows), np.float32), np.zeros((len(rows), nd), np.float32)
+    for k in range(len(rows)):
+        u, z, d = lib.step_batch(law, y[k:k + 1], r[k:k + 1], z, nd, pp)
+        us[k], ds[k] = u[0], d[0]
+    return us, ds
+
+
+def _code(u: float, hello) -> int:
+    """io_volts_to_code of io_emu.c: the output code the board writes for u volts."""
+    c = min(max(float(u) / float(hello.volts_per_code), -2048.0), 2047.0)
+    return hello.zero_code + int(c + 0.5 if c >= 0.0 else c - 0.5)
+
+
+def _law_runs(build, image, laws):
+    """One emulation, one run a law (the cart restarts the plant at each run's open frame);
+    returns ``{law: SerialRun}`` and ``{law: output codes the cart received}``."""
+    runs = {}
+    with _emulation(build, image) as emu:
+        try:
+            for law in laws:
+                runs[law] = board.run_serial(emu.port, law, "square", 2.0, 0.02, N_LAW)
+            record = emu.stop()
+        finally:
+            emu.cleanup()
+    writes = record["writes"]
+    opens = [i for i, (_, _, flags) in enumerate(writes) if flags & board.CART_OUT_OPEN]
+    assert len(opens) == len(laws), opens
+    codes = {law: [c for _, c, _ in writes[i + 1:i + 1 + N_LAW]] for law, i in zip(laws, opens)}
+    return runs, codes
+
+
+@pytest.mark.arm
+@pytest.mark.slow
+@pytest.mark.parametrize("gains", ["fixed", "runtime"])
+def test_every_law_runs_itself_and_commands_what_the_law_computes(build, single_lib, gains):
+    """For every law lfjc knows, on the fixed-gain and the runtime-gain image: the board
+    acknowledges that law, and every logged u and diagnostic, and every output code the cart
+    received, is what the generated law (baked gains, or the _p functions with the default
+    gains) computes on the host from the same measurements, bit for bit."""
+    import numpy as np
+    from lfjc.derive import CONTROLLERS
+    runs, codes = _law_runs(build, EMU_IMAGES[gains], CONTROLLERS)
+    for law in CONTROLLERS:
+        res = runs[law]
+        nd = len(board.diag_names(law))
+        assert res.hello.runtime_gains == (gains == "runtime")
+        assert res.controller == law
+        assert res.end["exit_code"] == 0 and len(res.rows) == N_LAW, (law, res.end)
+        assert all(len(vals) == 6 + nd for _, vals in res.rows), law
+        v = np.array([vals for _, vals in res.rows], np.float32)
+        u, d = _replay(single_lib, law, res.rows, _p_default(law) if gains == "runtime" else None)
+        assert np.abs(u).max() > 0.1, law     # the law acted: a wrong law cannot agree by accident
+        np.testing.assert_array_equal(v[:, 5], u, err_msg=f"u of {law} on {EMU_IMAGES[gains]}")
+        np.testing.assert_array_equal(v[:, 6:], d, err_msg=f"diag of {law} on {EMU_IMAGES[gains]}")
+        assert codes[law] == [_code(x, res.hello) for x in u], law
+
+
+@pytest.mark.arm
+def test_the_board_reports_every_law_and_refuses_any_other(build):
+    """The hello frame lists exactly the laws lfjc knows, with the diagnostic row of the
+    largest; on the runtime-gain image an unknown law is refused, and without an accepted
+    'ctrl' no law runs: 'start' is refused and nothing reaches the cart."""
+    from lfjc.derive import CONTROLLERS
+    for image in EMU_IMAGES.values():
+        with _emulation(build, image) as emu:
+            try:
+                with board.Link(emu.port) as link:
+                    h = link.hello()
+                    assert sorted(h.controllers) == sorted(CONTROLLERS), (image, h.controllers)
+                    assert h.ndiag_max == max(len(board.diag_names(c)) for c in CONTROLLERS)
+                    for bad in ("ctrl pid", "ctrl LQI", "ctrl lqi2", "start 10"):
+                        with pytest.raises(board.BoardError, match="refused"):
+                            link.command(bad)
+                    if h.runtime_gains:
+                        with pytest.raises(board.BoardError, match="refused"):
+                            link.command("gain 0 1")     # no law chosen: no gains to set
+                    assert link.command("ctrl lqi") == b"ctrl lqi"
+                record = emu.stop()
+            finally:
+                emu.cleanup()
+        assert record["writes"] == [], image
+
+
+def test_the_host_runs_only_a_law_it_knows_and_the_board_reports():
+    from dataclasses import replace
+    from lfjc.derive import CONTROLLERS
+    h = board.Hello("emu", "dac", 4, 20, True, 1000, 1e-3, 10 ** 9, 0, 2048, 20 / 4096, 0.0,
+                    tuple(sorted(CONTROLLERS)), "0" * 64)
+    for law in CONTROLLERS:
+        board.check_controller(h, law)
+    for hello, law, what in ((h, "pid", "unknown controller"),
+                             (replace(h, controllers=("agdi", "gdi", "lqr")), "lqi", "has no lqi"),
+                             (replace(h, controllers=()), "agdi", "has no agdi"),
+                             (replace(h, controllers=(*CONTROLLERS, "pid")), "agdi", "another tree"),
+                             (replace(h, controllers=("agdi", "agdi")), "agdi", "another tree")):
+        with pytest.raises(board.BoardError, match=what):
+            board.check_controller(hello, law)
+
+
+def test_numbers_sent_to_the_board_are_ones_its_parser_takes(cfg):
+    """The gains and reference values ``run_serial`` sends: at most 15 significant digits
+    (``link_parse_number``) and every digit of the board's single precision."""
+    import numpy as np
+
+    from lfjc.derive import CONTROLLERS, build_controller
+    values = [float(v) for c in CONTROLLERS for v in build_controller(c, cfg).p] + [0.30000000000000004, 0.02]
+    for v in values:
+        text = board.board_number(v)
+        assert len(text.split("e")[0].lstrip("-").replace(".", "").lstrip("0")) <= 15, text
+        assert np.float32(float(text)) == np.float32(v), (v, text)
+    with pytest.raises(board.BoardError):
+        board.board_number(float("nan"))

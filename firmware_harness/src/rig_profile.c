@@ -85,6 +85,17 @@ static char *trim(char *s)
     return s;
 }
 
+/* s for a message, at most cap - 1 characters, control characters (a '\r' inside a line)
+ * as '?': the message stays one line. */
+static const char *shown(const char *s, char *buf, size_t cap)
+{
+    size_t i;
+    for (i = 0; s[i] != '\0' && i + 1 < cap; i++)
+        buf[i] = (unsigned char)s[i] < 0x20 || s[i] == 0x7f ? '?' : s[i];
+    buf[i] = '\0';
+    return buf;
+}
+
 static int set_key(rig_profile *p, const char *k, const char *v, const char **why)
 {
     long l, pair[2];
@@ -180,7 +191,7 @@ static int set_key(rig_profile *p, const char *k, const char *v, const char **wh
 int rig_profile_load(const char *path, rig_profile *p, char *err, size_t errlen)
 {
     FILE *f = fopen(path, "r");
-    char line[512];
+    char line[512], shown_key[sizeof line], shown_val[61];
     int n = 0;
     if (f == NULL) {
         snprintf(err, errlen, "--rig: cannot read '%s': %s", path, strerror(errno));
@@ -201,7 +212,8 @@ int rig_profile_load(const char *path, rig_profile *p, char *err, size_t errlen)
             continue;
         eq = strchr(s, '=');
         if (eq == NULL) {
-            snprintf(err, errlen, "--rig: %s:%d: '%.60s' is not key=value", path, n, s);
+            snprintf(err, errlen, "--rig: %s:%d: '%s' is not key=value", path, n,
+                     shown(s, shown_val, sizeof shown_val));
             fclose(f);
             return -1;
         }
@@ -209,7 +221,8 @@ int rig_profile_load(const char *path, rig_profile *p, char *err, size_t errlen)
         key = trim(s);
         val = trim(eq + 1); /* everything after the first '=' (card options contain '=') */
         if (set_key(p, key, val, &why) != 0) {
-            snprintf(err, errlen, "--rig: %s:%d: %s = '%.60s': %s", path, n, key, val, why);
+            snprintf(err, errlen, "--rig: %s:%d: %s = '%s': %s", path, n, shown(key, shown_key, sizeof shown_key),
+                     shown(val, shown_val, sizeof shown_val), why);
             fclose(f);
             return -1;
         }

@@ -52,12 +52,17 @@ BUILD_KEY := $(GEN) | $(GEN_CASADI) | $(GEN_WRAPPERS) | $(GEN_SINGLE_EXTRA) | $(
 STAMP := $(BUILD)/build-key.txt
 $(shell mkdir -p '$(BUILD)/gen' && (echo '$(BUILD_KEY)' | cmp -s - '$(STAMP)' || echo '$(BUILD_KEY)' > '$(STAMP)'))
 
-# The controllers of src/controllers.c (every law of the generated tree).
-CONTROLLERS ?= agdi gdi lqi lqr
+# The laws of src/controller_list.h (the X(name, NAME) lines of LFJC_CONTROLLER_LIST), the
+# list src/controllers.c and fw.c expand: their generated sources.
+CONTROLLERS := $(shell sed -n 's/^[[:space:]]*X(\([a-z0-9_]*\),[[:space:]]*[A-Z0-9_]*)[[:space:]\\]*$$/\1/p' '$(SRC)/controller_list.h')
+ifeq ($(strip $(CONTROLLERS)),)
+$(error $(SRC)/controller_list.h lists no controller)
+endif
 GEN_WRAPPER_SRCS := $(foreach c,$(CONTROLLERS),lfjc_$(c)) lfjc_vfilter lfjc_reference lfjc_plant
 GEN_CASADI_SRCS  := $(foreach c,$(CONTROLLERS),lfjc_$(c)_casadi lfjc_$(c)_p_casadi) lfjc_vfilter_casadi lfjc_reference_casadi lfjc_plant_casadi
 GEN_OBJS  := $(foreach f,$(GEN_WRAPPER_SRCS) $(GEN_CASADI_SRCS),$(BUILD)/gen/$(f).o)
-SHARED_OBJS := $(BUILD)/supervisor.o $(BUILD)/refsig.o $(BUILD)/controllers.o $(BUILD)/startup.o
+SHARED_OBJS := $(BUILD)/supervisor.o $(BUILD)/refsig.o $(BUILD)/controllers.o $(BUILD)/startup.o \
+               $(BUILD)/link_parse.o
 
 .PHONY: all size clean
 all: $(foreach i,$(IMAGES),$(BUILD)/$(i).elf $(BUILD)/$(i).bin)

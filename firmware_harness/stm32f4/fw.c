@@ -3,6 +3,14 @@
  * (src/refsig.c over the generated lfjc_reference), controller table (src/controllers.c) and its log row
  * (t,r,x_c,x_jc,v_c,v_jc,u,diag... as in src/loop.c and src/runlog.c), streamed over USART2.
  *
+ * The laws: those of src/controller_list.h, through the table of src/controllers.c. The
+ * hello frame reports the laws this image runs (every law of the table that
+ * ctrl_offered() accepts), the diagnostic row is sized for the largest of the list, and
+ * the 'ctrl' command takes exactly the laws the hello frame reports: a name the table
+ * does not have, or (runtime-gain image) a row without its _p entry points and default
+ * gains, is refused and no law is chosen in its place; 'start' is refused until a law is
+ * chosen.
+ *
  * One sample, in the interrupt (sampling convention of docs/generated-c-api.md):
  *   read encoders -> metres -> lfjc_vfilter_step -> supervisor -> lfjc_<ctrl>_step ->
  *   clamp -> output code -> watchdog reload -> log row into the transmit buffer ->
@@ -24,11 +32,9 @@
 #include "controllers.h"
 #include "io.h"
 #include "lfjc_api.h"
-#include "lfjc_agdi.h"
-#include "lfjc_gdi.h"
-#include "lfjc_lqr.h"
 #include "lfjc_vfilter.h"
 #include "link.h"
+#include "link_parse.h"
 #include "refsig.h"
 #include "stm32f4_regs.h"
 #include "supervisor.h"
@@ -37,50 +43,25 @@
 #define LFJC_LINK_BAUD 2000000u
 #endif
 
-#define MAX2(a, b) ((a) > (b) ? (a) : (b))
-#define NDIAG_MAX MAX2(MAX2(LFJC_AGDI_NDIAG, LFJC_GDI_NDIAG), LFJC_LQR_NDIAG)
+#define NDIAG_MAX CTRL_NDIAG_LARGEST   /* the largest ndiag of src/controller_list.h */
 /* The board's row: k, then r, y_x_c, y_x_jc, y_v_c, y_v_jc, u (the measured columns of the log
  * schema, generated_c/lfjc_log_schema.h) and the diagnostics; lfjc.hardware.board writes it as the log. */
 #define ROW_FIXED 7
 #define ROW_FLOATS (ROW_FIXED - 1 + NDIAG_MAX)   /* t travels as k */
 #define ROW_BYTES (4u + 4u * ROW_FLOATS)
 typedef char row_fits[(ROW_BYTES <= LINK_MAX_PAYLOAD) ? 1 : -1];
+/* The hello frame's law list ("agdi,gdi,lqi,lqr", NUL-padded) has room for every law. */
+typedef char names_fit[(sizeof CTRL_NAMES_COMMA - 1u <= sizeof(((struct link_hello *)0)->controllers)) ? 1 : -1];
 
 #define PRIO_TIM3 1u     /* the loop preempts everything but faults */
 #define PRIO_USART2 3u
 
 /* ---- runtime gains (build option LFJC_RUNTIME_GAINS) ---------------------------------- */
 #ifdef LFJC_RUNTIME_GAINS
-#define NP_MAX MAX2(MAX2(LFJC_AGDI_NP, LFJC_GDI_NP), LFJC_LQR_NP)
-static lfjc_real gains[NP_MAX];
+/* The gains of the chosen law (run.ctrl): its defaults when it is chosen, then the 'gain'
+ * command's values; n_gains = run.ctrl->np (0 while no law is chosen). */
+static lfjc_real gains[CTRL_NP_LARGEST];
 static int n_gains;
-typedef struct {
-    const char *name;
-    int np;
-    const lfjc_real *defaults;
-    int (*init)(const lfjc_meas *, const lfjc_ref *, void *, const lfjc_real *);
-    int (*step)(const lfjc_meas *, const lfjc_ref *, void *, lfjc_real *, lfjc_real *, const lfjc_real *);
-} gain_adapter;
-#define GAIN_ADAPTER(name, NAME)                                                                   \
-    static const lfjc_real name##_p_default[LFJC_##NAME##_NP] = LFJC_##NAME##_P_DEFAULT;          \
-    static int name##_init_p(const lfjc_meas *y, const lfjc_ref *r, void *s, const lfjc_real *p)  \
-    {                                                                                            \
-        return lfjc_##name##_init_p(y, r, (lfjc_##name##_state *)s, p);                          \
-    }                                                                                            \
-    static int name##_step_p(const lfjc_meas *y, const lfjc_ref *r, void *s, lfjc_real *u,       \
-                             lfjc_real *d, const lfjc_real *p)                                   \
-    {                                                                                            \
-        return lfjc_##name##_step_p(y, r, (lfjc_##name##_state *)s, u, d, p);                    \
-    }
-GAIN_ADAPTER(agdi, AGDI)
-GAIN_ADAPTER(gdi, GDI)
-GAIN_ADAPTER(lqr, LQR)
-static const gain_adapter gain_adapters[] = {
-    {"agdi", LFJC_AGDI_NP, agdi_p_default, agdi_init_p, agdi_step_p},
-    {"gdi", LFJC_GDI_NP, gdi_p_default, gdi_init_p, gdi_step_p},
-    {"lqr", LFJC_LQR_NP, lqr_p_default, lqr_init_p, lqr_step_p},
-};
-static const gain_adapter *gain_ctrl;
 #endif
 
 /* ---- transmit ring (frames to the host), filled by the interrupt and the main loop ----- */
@@ -176,7 +157,7 @@ enum { RUN_IDLE, RUN_ARMED, RUN_ACTIVE, RUN_ENDED };
 static struct {
     volatile int state;
     volatile int stop_request;
-    const ctrl_adapter *ctrl;
+    const ctrl_adapter *ctrl;   /* the chosen law (NULL until a 'ctrl' command is accepted) */
     ref_config ref;
     const char *ref_name;
     long n_steps;
@@ -231,10 +212,37 @@ static void push_row(long k, const lfjc_ref *r, const lfjc_meas *y, double u, co
         run.end.rows_dropped++;
 }
 
+/* Whether this image runs the law c: a row of the table whose diagnostics fit the row and,
+ * in the runtime-gain image, with its _p entry points and default gains. The hello frame
+ * reports exactly these laws and 'ctrl' takes exactly these: a row without its runtime
+ * gains is refused, never run with another law's gains. */
+static int ctrl_offered(const ctrl_adapter *c)
+{
+    if (c == NULL || c->name == NULL || c->init == NULL || c->step == NULL || c->ndiag < 0 ||
+        c->ndiag > NDIAG_MAX)
+        return 0;
+#ifdef LFJC_RUNTIME_GAINS
+    if (c->init_p == NULL || c->step_p == NULL || c->p_default == NULL || c->np <= 0 || c->np > CTRL_NP_LARGEST)
+        return 0;
+#endif
+    return 1;
+}
+
+/* Choose c (ctrl_offered, no run active): the run's law and, runtime-gain image, its gains. */
+static void ctrl_choose(const ctrl_adapter *c)
+{
+    run.ctrl = c;
+#ifdef LFJC_RUNTIME_GAINS
+    n_gains = c->np;
+    memcpy(gains, c->p_default, (size_t)n_gains * sizeof gains[0]);
+#endif
+}
+
+/* The chosen law's entry points: the same table row in both images. */
 static int ctrl_init(const lfjc_meas *y0, const lfjc_ref *r0)
 {
 #ifdef LFJC_RUNTIME_GAINS
-    return gain_ctrl->init(y0, r0, ctrl_state_storage(), gains);
+    return run.ctrl->init_p(y0, r0, ctrl_state_storage(), gains);
 #else
     return run.ctrl->init(y0, r0, ctrl_state_storage());
 #endif
@@ -243,7 +251,7 @@ static int ctrl_init(const lfjc_meas *y0, const lfjc_ref *r0)
 static int ctrl_step(const lfjc_meas *y, const lfjc_ref *r, lfjc_real *u, lfjc_real *diag)
 {
 #ifdef LFJC_RUNTIME_GAINS
-    return gain_ctrl->step(y, r, ctrl_state_storage(), u, diag, gains);
+    return run.ctrl->step_p(y, r, ctrl_state_storage(), u, diag, gains);
 #else
     return run.ctrl->step(y, r, ctrl_state_storage(), u, diag);
 #endif
@@ -363,55 +371,27 @@ void tim3_irq(void)
 }
 
 /* ---- commands ------------------------------------------------------------------------ */
-/* Decimal number: digits, optional '.', optional exponent. The value is an exact integer
- * mantissa scaled by an exact power of ten, so inputs of up to 15 significant digits
- * come out correctly rounded (as the host's float() would read them). */
-static int parse_number(const char *s, double *out)
-{
-    static const double p10[] = {1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11,
-                                 1e12, 1e13, 1e14, 1e15, 1e16, 1e17, 1e18, 1e19, 1e20, 1e21, 1e22};
-    double m = 0.0;
-    int neg = 0, digits = 0, scale = 0, e = 0, eneg = 0, edigits = 0;
-    if (*s == '+' || *s == '-')
-        neg = *s++ == '-';
-    for (; *s >= '0' && *s <= '9'; s++, digits++)
-        m = m * 10.0 + (*s - '0');
-    if (*s == '.')
-        for (s++; *s >= '0' && *s <= '9'; s++, digits++, scale--)
-            m = m * 10.0 + (*s - '0');
-    if (digits == 0 || digits > 15)
-        return -1;
-    if (*s == 'e' || *s == 'E') {
-        s++;
-        if (*s == '+' || *s == '-')
-            eneg = *s++ == '-';
-        for (; *s >= '0' && *s <= '9' && edigits < 3; s++, edigits++)
-            e = e * 10 + (*s - '0');
-        if (edigits == 0)
-            return -1;
-        scale += eneg ? -e : e;
-    }
-    if (*s != '\0' || scale > 22 || scale < -22)
-        return -1;
-    m = scale >= 0 ? m * p10[scale] : m / p10[-scale];
-    *out = neg ? -m : m;
-    return isfinite(m) ? 0 : -1;
-}
+/* The command line's tokens and numbers: link_parse.c (also built on the host, by the tests). */
+static int parse_number(const char *s, double *out) { return link_parse_number(s, out); }
+static int split(char *line, char **tok, int max) { return link_split(line, tok, max); }
 
-static int split(char *line, char **tok, int max)
+/* "agdi,gdi,lqi,lqr": the laws of the table this image runs (ctrl_offered), in table order. */
+static void hello_controllers(char *out, size_t cap)
 {
-    int n = 0;
-    char *p = line;
-    while (*p != '\0' && n < max) {
-        while (*p == ' ' || *p == '\t')
-            *p++ = '\0';
-        if (*p == '\0')
-            break;
-        tok[n++] = p;
-        while (*p != '\0' && *p != ' ' && *p != '\t')
-            p++;
+    size_t n = 0, len;
+    int i;
+    for (i = 0; i < ctrl_count(); i++) {
+        const ctrl_adapter *c = ctrl_at(i);
+        if (!ctrl_offered(c))
+            continue;
+        len = strlen(c->name);
+        if (n + (n != 0) + len > cap)
+            break;   /* not reached: names_fit */
+        if (n != 0)
+            out[n++] = ',';
+        memcpy(out + n, c->name, len);
+        n += len;
     }
-    return n;
 }
 
 static void send_hello(void)
@@ -441,7 +421,7 @@ static void send_hello(void)
     h.zero_code = (uint32_t)IO_ZERO_CODE;
     h.volts_per_code = (float)IO_VOLTS_PER_CODE;
     h.ref_offset = LFJC_REF_OFFSET;
-    strncpy(h.controllers, "agdi,gdi,lqr", sizeof h.controllers);
+    hello_controllers(h.controllers, sizeof h.controllers);
     memcpy(h.config_sha256, LFJC_CONFIG_SHA256, sizeof h.config_sha256);
     tx_frame_main(LINK_HELLO, &h, sizeof h);
 }
@@ -464,19 +444,14 @@ static void command(char *line)
             tx_text(LINK_ERR, "ctrl: a run is active");
         else if (c == NULL)
             tx_text(LINK_ERR, "ctrl: unknown controller");
+        else if (!ctrl_offered(c))
+            tx_text(LINK_ERR, "ctrl: this image does not run that controller");
         else {
-            run.ctrl = c;
-#ifdef LFJC_RUNTIME_GAINS
-            {
-                size_t i;
-                for (i = 0; i < sizeof gain_adapters / sizeof gain_adapters[0]; i++)
-                    if (strcmp(gain_adapters[i].name, c->name) == 0)
-                        gain_ctrl = &gain_adapters[i];
-                n_gains = gain_ctrl->np;
-                memcpy(gains, gain_ctrl->defaults, (size_t)n_gains * sizeof gains[0]);
-            }
-#endif
-            tx_text(LINK_OK, "ctrl");
+            static char ack[40] = "ctrl ";   /* "ctrl <name>": the law chosen */
+            ctrl_choose(c);
+            ack[5] = '\0';
+            strncat(ack, c->name, sizeof ack - 6u);
+            tx_text(LINK_OK, ack);
         }
     } else if (strcmp(tok[0], "ref") == 0 && n == 4) {
         int sine = strcmp(tok[1], "sine") == 0;
@@ -512,6 +487,8 @@ static void command(char *line)
             tx_text(LINK_ERR, "start: a run is active");
         else if (!timer_ok || cpu_hz == 0)
             tx_text(LINK_ERR, "start: the clock or the loop timer could not be set up");
+        else if (run.ctrl == NULL)
+            tx_text(LINK_ERR, "start: no controller chosen (ctrl NAME first)");
         else if (parse_number(tok[1], &a) != 0 || a < 2.0 || a > 2147483647.0 || a != floor(a))
             tx_text(LINK_ERR, "start: the sample count must be an integer >= 2");
         else {
@@ -550,27 +527,16 @@ static void command(char *line)
 
 static void commands(void)
 {
-    static char line[128];
-    static unsigned len;
-    static int overlong;
+    static link_line in;
     while (rx_tail != rx_head) {
         char c = (char)rx_ring[rx_tail];
+        int r;
         rx_tail = (rx_tail + 1u) & (RX_SIZE - 1u);
-        if (c == '\r')
-            continue;
-        if (c == '\n') {
-            line[len] = '\0';
-            if (overlong)
-                tx_text(LINK_ERR, "line too long");
-            else
-                command(line);
-            len = 0;
-            overlong = 0;
-        } else if (len < sizeof line - 1u) {
-            line[len++] = c;
-        } else {
-            overlong = 1;
-        }
+        r = link_line_feed(&in, c);
+        if (r == LINK_LINE_TOO_LONG)
+            tx_text(LINK_ERR, "line too long");
+        else if (r == LINK_LINE_DONE)
+            command(in.line);
     }
 }
 
@@ -625,12 +591,7 @@ int main(void)
 {
     uint32_t brr;
     cpu_hz = io_init();
-    run.ctrl = ctrl_lookup("agdi");
-#ifdef LFJC_RUNTIME_GAINS
-    gain_ctrl = &gain_adapters[0];
-    n_gains = gain_ctrl->np;
-    memcpy(gains, gain_ctrl->defaults, (size_t)n_gains * sizeof gains[0]);
-#endif
+    run.ctrl = NULL;   /* no default law: 'start' waits for an accepted 'ctrl' */
     run.ref.shape = REF_SQUARE;
     run.ref_name = "square";
     run.ref.frequency_hz = LFJC_REF_FREQUENCY;

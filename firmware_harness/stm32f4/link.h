@@ -54,7 +54,7 @@ struct link_hello {
     uint32_t zero_code;       /* the output code of 0 V */
     float volts_per_code;     /* output LSB, V */
     float ref_offset;         /* LFJC_REF_OFFSET */
-    char controllers[24];     /* "agdi,gdi,lqr", NUL-padded */
+    char controllers[24];     /* the laws the image runs ("agdi,gdi,lqi,lqr": src/controller_list.h), NUL-padded */
     char config_sha256[64];   /* LFJC_CONFIG_SHA256, hex */
 };
 

@@ -287,9 +287,10 @@ class Link:
             if kind in kinds:
                 return kind, payload
 
-    def command(self, line: str, timeout: float = 5.0) -> None:
+    def command(self, line: str, timeout: float = 5.0) -> bytes:
+        """Send ``line``; the text of the board's acceptance (a refusal raises)."""
         self.send(line)
-        self.expect("A", timeout, repr(line))
+        return self.expect("A", timeout, repr(line))[1]
 
     def hello(self, timeout: float = 5.0) -> Hello:
         """Ask until the board answers: bytes sent before its USART is enabled are lost (a
@@ -331,9 +332,30 @@ class Hello:
         v = HELLO.unpack(payload)
         if v[0] != LINK_MAGIC:
             raise BoardError(f"the board speaks another link protocol ({v[0]!r}): rebuild and flash the image")
+        names = v[13].rstrip(b"\0").decode(errors="replace")
         return cls(IO_NAMES.get(v[1], "?"), OUTPUT_NAMES.get(v[2], "?"), v[3], v[4], bool(v[5]), v[6], v[7],
-                   v[8], v[9], v[10], v[11], v[12], tuple(v[13].rstrip(b"\0").decode().split(",")),
+                   v[8], v[9], v[10], v[11], v[12], tuple(names.split(",")) if names else (),
                    v[14].decode(errors="replace"))
+
+
+def check_controller(hello: Hello, controller: str) -> None:
+    """Refuse to run ``controller`` on the board that sent ``hello`` unless lfjc knows the law
+    (:data:`lfjc.derive.CONTROLLERS`) and the board reports it. The board's list is the laws
+    its image runs (``firmware_harness/src/controller_list.h``); one that names a law lfjc
+    does not know, or names one twice, comes from an image of another tree and is refused
+    whatever the law asked for."""
+    from lfjc.derive import CONTROLLERS
+
+    if controller not in CONTROLLERS:
+        raise BoardError(f"unknown controller {controller!r} (lfjc has {', '.join(CONTROLLERS)})")
+    laws = hello.controllers
+    unknown = [c for c in laws if c not in CONTROLLERS]
+    if unknown or len(set(laws)) != len(laws):
+        raise BoardError(f"the board reports the controllers {','.join(laws)!r}, lfjc has {', '.join(CONTROLLERS)}: "
+                         f"its image was built from another tree; flash it again with 'lfjc flash --board stm32f4'")
+    if controller not in laws:
+        raise BoardError(f"the board has no {controller} controller (it has {', '.join(laws) or 'none'}): "
+                         f"flash it again with 'lfjc flash --board stm32f4'")
 
 
 def end_frame(payload: bytes) -> dict:
@@ -363,12 +385,34 @@ def _fmt(v: float) -> str:
     return "%.17g" % v
 
 
+def board_number(v: float) -> str:
+    """``v`` as the board's command parser takes it (``link_parse_number``: at most 15
+    significant digits, a decimal exponent within +-22): 9 significant digits, which is every
+    digit of the single precision the board computes in. ``BoardError`` for a value it cannot
+    take (non-finite, or beyond its exponent range)."""
+    import math
+
+    import numpy as np
+
+    with np.errstate(over="ignore"):
+        single = float(np.float32(v))  # 9 digits of the single-precision value round-trip it exactly
+    text = "%.9g" % single
+    mant, _, exp = text.partition("e")
+    digits = len(mant.lstrip("+-").replace(".", "").lstrip("0") or "0")
+    scale = int(exp or 0) - (len(mant.split(".")[1]) if "." in mant else 0)
+    if not math.isfinite(single) or digits > 15 or abs(scale) > 22:
+        raise BoardError(f"{v!r}: not a number the board's command parser takes (at most 15 digits, "
+                         f"a decimal exponent within +-22)")
+    return text
+
+
 @dataclass
 class SerialRun:
     rows: list = field(default_factory=list)
     end: dict | None = None
     fault: tuple | None = None
     hello: Hello | None = None
+    controller: str | None = None   # the law the board acknowledged ("ctrl <name>")
     wall_time_s: float = 0.0
     detail: str | None = None
 
@@ -377,22 +421,27 @@ def run_serial(port: str, controller: str, reference: str, frequency: float, amp
                timeout: float = 5.0, gains=None, stop_after: int | None = None, commands=(),
                config_sha256: str | None = None) -> SerialRun:
     """One run on the board at ``port``: ``hello`` (its config must be ``config_sha256`` when
-    given), ``ctrl``, ``ref``, gains, ``start N``; rows until the end frame. ``stop_after`` sends ``stop`` after that many rows (as
-    Ctrl-C does); extra ``commands`` are sent after the start (tests)."""
+    given; ``controller`` must be a law lfjc knows and the board reports,
+    :func:`check_controller`), ``ctrl`` (acknowledged with the law's name), ``ref``, gains,
+    ``start N``; rows until the end frame. ``stop_after`` sends ``stop`` after that many rows
+    (as Ctrl-C does); extra ``commands`` are sent after the start (tests)."""
     res = SerialRun()
     with Link(port, timeout) as link:
         res.hello = h = link.hello(timeout)
         if config_sha256 is not None and h.config_sha256 != config_sha256:
             raise BoardError(f"the board's image was built from another config ({h.config_sha256[:12]}..., "
                              f"expected {config_sha256[:12]}...): flash it again with 'lfjc flash --board stm32f4'")
-        if controller not in h.controllers:
-            raise BoardError(f"the board has no {controller} controller (it has {', '.join(h.controllers)})")
-        link.command(f"ctrl {controller}", timeout)
-        link.command(f"ref {reference} {frequency!r} {amplitude!r}", timeout)
+        check_controller(h, controller)
+        ack = link.command(f"ctrl {controller}", timeout).decode(errors="replace")
+        if ack != f"ctrl {controller}":  # the board names the law it chose
+            raise BoardError(f"the board answered {ack!r} to 'ctrl {controller}', not that it runs {controller}: "
+                             f"flash it again with 'lfjc flash --board stm32f4'")
+        res.controller = controller
+        link.command(f"ref {reference} {board_number(frequency)} {board_number(amplitude)}", timeout)
         for i, v in (gains or {}).items():
             if not h.runtime_gains:
                 raise BoardError("this image has no runtime gains: flash lfjc_stm32f4_gains")
-            link.command(f"gain {i} {v!r}", timeout)
+            link.command(f"gain {i} {board_number(v)}", timeout)
         t0 = time.monotonic()
         link.command(f"start {n_steps}", timeout)
         for c in commands:
