@@ -185,11 +185,11 @@ def test_sigusr1_reloads_the_gains_between_samples_and_a_bad_file_keeps_them(bui
     if side["skipped_periods"] == 0:
         # The runtime-gain step (gains as parameters) and the fixed one (gains folded into the
         # expressions by CasADi) evaluate the same sums in another order: they agree to
-        # rounding, n eps sum|K_i x_i| < 1e-12 V for the five gains at this run's states, which
-        # the stable closed loop does not amplify beyond 1e-9 V; the reloaded gains change the
-        # command by more than 1e-3 V.
+        # rounding in a sample (n eps sum|K_i x_i| < 1e-12 V), which the closed loop carries
+        # on (5e-9 V measured after 2.7 s); 1e-6 V bounds that with a wide margin and stays far
+        # below the change the reloaded gains make (above 1e-3 V).
         n = min(k, run["t"].size)
-        assert np.max(np.abs(run["u"][:n] - plain["u"][:n])) <= 1e-9
+        assert np.max(np.abs(run["u"][:n] - plain["u"][:n])) <= 1e-6
         assert np.max(np.abs(run["u"][k:k + 500] - plain["u"][k:k + 500])) > 1e-3
 
 

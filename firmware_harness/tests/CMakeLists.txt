@@ -38,6 +38,11 @@ target_compile_options(test_runlog PRIVATE ${LFJC_STRICT_FLAGS})
 target_link_libraries(test_runlog PRIVATE lfjc_fw_core lfjc_test_util)
 add_test(NAME test_runlog COMMAND test_runlog ${LFJC_TEST_TMP})
 
+# The gains file check alone, for tests/test_gain_rules.py (not a ctest).
+add_executable(gains_check gains_check.c)
+target_compile_options(gains_check PRIVATE ${LFJC_STRICT_FLAGS})
+target_link_libraries(gains_check PRIVATE lfjc_fw_core)
+
 # Whole-program tests: run the binaries as subprocesses.
 function(lfjc_program_test name)
   add_executable(${name} ${name}.c)

@@ -210,7 +210,8 @@ def gains_file_text(path, law, structure: str, cfg=None) -> tuple[str, dict]:
     ``MAX_GAINS_BYTES``), and the gains must obey the rules of the config ``cfg`` the law was
     built from (``None``: the default config): :func:`gains_problem`. Raises ``ValueError``
     with one line on anything else: at the start of a run and on a reload alike."""
-    from lfjc.core.config import ConfigError, load_config, parse_toml, read_config_text, shown
+    from lfjc.core.config import (ConfigError, critically_damped, gain_rules, gain_rules_problem, load_config,
+                                  parse_toml, read_config_text, shown)
     from lfjc.core.errors import one_line
 
     p = Path(path)
@@ -239,9 +240,18 @@ def gains_file_text(path, law, structure: str, cfg=None) -> tuple[str, dict]:
         if not ok:
             raise refuse(f"{p}: {k}: expected a finite number, got {shown(v)}")
         values[k] = float(v)
-    problem = gains_problem(law, load_config() if cfg is None else cfg, values, str(p))
+    cfg = load_config() if cfg is None else cfg
+    rules = gain_rules(cfg, law.param_names)
+    for i, j in rules.squared_quarter:  # damping = "critical": c2 from c1, c4 from c3, as in a config
+        src, dst = law.param_names[i], law.param_names[j]
+        if dst not in data:  # given, it must be the computed value (gain_rules_problem below)
+            values[dst] = critically_damped(values[src])
+    problem = gains_problem(law, cfg, values, str(p))
     if problem:
         raise refuse(problem)
+    problem = gain_rules_problem(rules, [values[n] for n in law.param_names])  # what lfjc_fw checks
+    if problem:
+        raise refuse(f"{p}: {problem}")
     lines = ["lfjc_fw_gains 1", f"controller {law.name}", f"structure_sha256 {structure}"]
     lines += [f"gain {n} {values[n]!r}" for n in law.param_names]
     return "\n".join(lines) + "\n", values
