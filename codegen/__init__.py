@@ -115,6 +115,7 @@ def _tree_for(cfg, laws, groups, real: str, hashes=None) -> dict[str, str]:
     files["lfjc_sensor.c"] = wrappers.sensor_source()
     files["lfjc_scenario.h"] = wrappers.scenario_header()
     files["lfjc_scenario.c"] = wrappers.scenario_source()
+    files["lfjc_laws.h"] = wrappers.laws_header([law.name for law in laws])
     for law in laws:
         files[f"lfjc_{law.name}.h"] = wrappers.controller_header(law, real, (hashes or {}).get(law.name),
                                                                  gain_rules(cfg, law.param_names))

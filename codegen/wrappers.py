@@ -467,6 +467,31 @@ int lfjc_disturbance_shape(int shape, lfjc_real t, lfjc_real amplitude, lfjc_rea
 
 # --- controllers -------------------------------------------------------------------------
 
+def laws_header(names) -> str:
+    """``lfjc_laws.h``: the generated laws as one X-macro list, ``LFJC_LAWS(X)`` calling
+    ``X(name, NAME)`` per law in name order (``lfjc.derive.CONTROLLERS`` is the list it comes
+    from), with each law's header included. The firmware's controller table, the STM32F4
+    image (its hello frame, its runtime-gain entry points, its Makefile's sources) and the PIL
+    images expand it, so a law added in Python reaches every C target without a C edit."""
+    names = sorted(names)
+    for n in names:
+        if not n.isidentifier() or not n.islower():
+            raise ValueError(f"law name {n!r}: not a lower-case C identifier")
+    includes = "".join(f'#include "lfjc_{n}.h"\n' for n in names)
+    rows = " \\\n".join(f"    X({n}, {n.upper()})" for n in names)
+    return f"""{_note("the list of generated laws")}
+#ifndef LFJC_LAWS_H
+#define LFJC_LAWS_H
+
+{includes}
+/* One law a line, "    X(name, NAME)" (the Makefiles of the board images read these lines). */
+#define LFJC_LAWS(X) \\
+{rows}
+
+#endif /* LFJC_LAWS_H */
+"""
+
+
 RULE_BOUNDED, RULE_LO_OPEN, RULE_HI_OPEN = 1, 2, 4  # bits of LFJC_<LAW>_P_RULE_FLAGS
 
 

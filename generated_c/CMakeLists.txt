@@ -30,6 +30,7 @@ set(LFJC_GENERATED_PUBLIC_HEADERS
   lfjc_agdi.h
   lfjc_api.h
   lfjc_gdi.h
+  lfjc_laws.h
   lfjc_log_schema.h
   lfjc_lqi.h
   lfjc_lqr.h

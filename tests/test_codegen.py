@@ -262,3 +262,37 @@ def test_a_gain_change_rewrites_only_the_files_that_bake_gains_in(cfg, tree):
                       for f in (f"lfjc_{n}.h", f"lfjc_{n}_casadi.c")) + [MANIFEST]
     expected = sorted(expected + ["lfjc_api.h", "single/lfjc_api.h"])  # LFJC_CONFIG_SHA256 of the edited config
     assert changed == sorted(expected), f"a gain edit changed {changed}"
+
+
+def test_the_law_list_of_the_c_targets_is_generated_from_the_python_one(cfg):
+    """lfjc_laws.h lists exactly the laws generated (lfjc.derive.CONTROLLERS, or a subset),
+    in both trees: the firmware's table, the board images and their Makefiles expand it."""
+    from lfjc.codegen import generate
+    from lfjc.derive import CONTROLLERS
+    for laws in (CONTROLLERS, ("lqr", "gdi")):
+        tree = generate(cfg, controllers=laws)
+        for rel in ("lfjc_laws.h", "single/lfjc_laws.h"):
+            text = tree[rel].decode()
+            assert re.findall(r"^    X\((\w+), (\w+)\)", text, re.M) == [(n, n.upper()) for n in sorted(laws)]
+            assert all(f'#include "lfjc_{n}.h"' in text for n in laws)
+
+
+@pytest.mark.slow
+@pytest.mark.system
+def test_the_harness_built_from_fewer_laws_offers_only_those(cfg, tmp_path):
+    """A law taken out in Python is gone from the harness too, with no C edit."""
+    import shutil
+    import subprocess
+
+    from lfjc.codegen import generate
+    from lfjc.codegen.tree import write_tree
+    from lfjc.hardware import harness
+    if shutil.which("cmake") is None or shutil.which("gcc") is None:
+        pytest.skip("needs cmake and gcc")
+    write_tree(generate(cfg, controllers=("lqr", "gdi")), tmp_path / "gen")
+    fw = harness.build(build_dir=tmp_path / "fw", generated_dir=tmp_path / "gen", extra_args=("-DBUILD_TESTING=OFF",))
+    usage = subprocess.run([str(fw), "--help"], capture_output=True, text=True).stdout
+    assert "--controller {gdi,lqr}" in usage
+    p = subprocess.run([str(fw), "--daq", "sim", "--controller", "agdi", "--reference", "square", "--duration",
+                        "0.1", "--log", str(tmp_path / "x.csv"), "--fast"], capture_output=True, text=True)
+    assert p.returncode == 2 and "agdi" in p.stderr, p.stderr

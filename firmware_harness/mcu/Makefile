@@ -11,7 +11,8 @@ MCU_DIR := $(patsubst %/,%,$(dir $(abspath $(lastword $(MAKEFILE_LIST)))))
 ROOT    := $(abspath $(MCU_DIR)/../..)
 GEN     ?= $(ROOT)/generated_c
 BUILD   ?= $(ROOT)/build/mcu
-CONTROLLERS ?= lqr gdi agdi lqi
+# The generated laws (the X(name, NAME) lines of lfjc_laws.h), unless given.
+CONTROLLERS ?= $(shell sed -n 's/^[[:space:]]*X(\([a-z0-9_]*\),[[:space:]]*[A-Z0-9_]*)[[:space:]\\]*$$/\1/p' '$(GEN)/lfjc_laws.h')
 
 CROSS ?= arm-none-eabi-
 CC    := $(CROSS)gcc

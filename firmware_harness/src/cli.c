@@ -8,6 +8,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "controllers.h"
 #include "lfjc_api.h"
 
 static const struct {
@@ -20,10 +21,23 @@ static const struct {
     {"velocity-huge", DAQ_FAULT_VELOCITY_HUGE},
 };
 
+/* "agdi,gdi,lqi,lqr": the laws of controllers.c's table (ctrl_names without the spaces). */
+static const char *law_choices(void)
+{
+    static char out[128];
+    const char *s = ctrl_names();
+    size_t n = 0;
+    for (; *s != '\0' && n + 1 < sizeof out; s++)
+        if (*s != ' ')
+            out[n++] = *s;
+    out[n] = '\0';
+    return out;
+}
+
 void cli_usage(void)
 {
     printf("usage: lfjc_fw --daq {sim,quanser} [--board {q2_usb,q8_usb,qpid_e}]\n"
-           "               --controller {agdi,gdi,lqi,lqr} --reference {square,sine}\n"
+           "               --controller {%s} --reference {square,sine}\n"
            "               [--frequency HZ] [--amplitude M] --duration S --log FILE.csv\n"
            "               [--fast] [--sensor {rig,ideal}] [--fault KIND@STEP]\n"
            "               [--manifest-sha256 HEX] [--rig PROFILE] [--log-precision {schema,full}]\n"
@@ -40,8 +54,8 @@ void cli_usage(void)
            "             latency@STEP:US[:EVERY] adds US us to the write of every EVERY-th sample from STEP\n"
            "defaults: --frequency %g --amplitude %g (from the generated config), --sensor rig,\n"
            "          --max-consecutive-overruns %d --max-overruns %d\n",
-           (double)LFJC_REF_FREQUENCY, (double)LFJC_REF_AMPLITUDE, FW_DEFAULT_MAX_CONSECUTIVE_OVERRUNS,
-           FW_DEFAULT_MAX_OVERRUNS);
+           law_choices(), (double)LFJC_REF_FREQUENCY, (double)LFJC_REF_AMPLITUDE,
+           FW_DEFAULT_MAX_CONSECUTIVE_OVERRUNS, FW_DEFAULT_MAX_OVERRUNS);
 }
 
 static int parse_double(const char *s, double *out)
@@ -340,7 +354,7 @@ int cli_parse(int argc, char **argv, fw_options *o, char *err, size_t errlen)
         return 0;
     }
     if (o->controller == NULL) {
-        snprintf(err, errlen, "--controller is required (agdi, gdi, lqi or lqr)");
+        snprintf(err, errlen, "--controller is required (%s)", ctrl_names());
         return -1;
     }
     if (o->reference == NULL) {

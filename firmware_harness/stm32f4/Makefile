@@ -52,11 +52,11 @@ BUILD_KEY := $(GEN) | $(GEN_CASADI) | $(GEN_WRAPPERS) | $(GEN_SINGLE_EXTRA) | $(
 STAMP := $(BUILD)/build-key.txt
 $(shell mkdir -p '$(BUILD)/gen' && (echo '$(BUILD_KEY)' | cmp -s - '$(STAMP)' || echo '$(BUILD_KEY)' > '$(STAMP)'))
 
-# The laws of src/controller_list.h (the X(name, NAME) lines of LFJC_CONTROLLER_LIST), the
-# list src/controllers.c and fw.c expand: their generated sources.
-CONTROLLERS := $(shell sed -n 's/^[[:space:]]*X(\([a-z0-9_]*\),[[:space:]]*[A-Z0-9_]*)[[:space:]\\]*$$/\1/p' '$(SRC)/controller_list.h')
+# The laws of the generated lfjc_laws.h (the X(name, NAME) lines of LFJC_LAWS, which
+# src/controller_list.h makes the list src/controllers.c and fw.c expand): their sources.
+CONTROLLERS := $(shell sed -n 's/^[[:space:]]*X(\([a-z0-9_]*\),[[:space:]]*[A-Z0-9_]*)[[:space:]\\]*$$/\1/p' '$(GEN)/lfjc_laws.h')
 ifeq ($(strip $(CONTROLLERS)),)
-$(error $(SRC)/controller_list.h lists no controller)
+$(error $(GEN)/lfjc_laws.h lists no controller (run lfjc codegen))
 endif
 GEN_WRAPPER_SRCS := $(foreach c,$(CONTROLLERS),lfjc_$(c)) lfjc_vfilter lfjc_reference lfjc_plant
 GEN_CASADI_SRCS  := $(foreach c,$(CONTROLLERS),lfjc_$(c)_casadi lfjc_$(c)_p_casadi) lfjc_vfilter_casadi lfjc_reference_casadi lfjc_plant_casadi
