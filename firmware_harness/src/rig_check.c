@@ -101,18 +101,6 @@ static void model_run(double volts, long n_on, long n_off, double out[2])
     out[1] = (double)x[1];
 }
 
-static void json_str(FILE *f, const char *s)
-{
-    fputc('"', f);
-    for (; *s; s++) {
-        if (*s == '"' || *s == '\\')
-            fputc('\\', f);
-        if ((unsigned char)*s >= 0x20)
-            fputc(*s, f);
-    }
-    fputc('"', f);
-}
-
 static int write_report(const char *path, const char *body_tmp_text, char *err, size_t errlen)
 {
     char tmp[4200];
@@ -296,9 +284,9 @@ static int home(const fw_options *o, const daq_ops *ops, const rig_profile *rig_
         return FW_EXIT_REPORT_ERROR;
     fprintf(m.f, "{\n  \"mode\": \"home\",\n  \"method\": \"%s\",\n  \"half_travel_m\": %.17g,\n  \"board\": ",
             end_stop ? "end_stop" : "centre", end_stop ? o->half_travel_m : 0.0);
-    json_str(m.f, o->board != NULL ? o->board : rig.board);
+    runlog_json_string(m.f, o->board != NULL ? o->board : rig.board);
     fprintf(m.f, ",\n  \"card_id\": ");
-    json_str(m.f, rig.card_id);
+    runlog_json_string(m.f, rig.card_id);
     fprintf(m.f, ",\n  \"encoder_channels\": [%u, %u],\n  \"encoder_offsets\": [%ld, %ld],\n"
                  "  \"counts_spread\": [%ld, %ld],\n  \"samples\": %ld,\n  \"at_rest\": %s,\n"
                  "  \"encoder_m_per_count\": %.17g\n}\n",
@@ -506,7 +494,7 @@ static int check(const fw_options *o, const daq_ops *ops, const rig_profile *rig
     if (mb_open(&m) != 0)
         return FW_EXIT_REPORT_ERROR;
     fprintf(m.f, "{\n  \"mode\": \"check\",\n  \"board\": ");
-    json_str(m.f, o->board != NULL ? o->board : rig->board);
+    runlog_json_string(m.f, o->board != NULL ? o->board : rig->board);
     fprintf(m.f, ",\n  \"io_mode\": \"%s\",\n  \"T_s\": %.17g,\n  \"encoder_m_per_count\": %.17g,\n"
                  "  \"pulse_volts\": %.17g,\n  \"pulse_s\": %.17g,\n  \"pulse_cut_short\": %s,\n"
                  "  \"displacement_m\": [%.17g, %.17g],\n  \"model_displacement_m\": [%.17g, %.17g],\n"
@@ -519,7 +507,7 @@ static int check(const fw_options *o, const daq_ops *ops, const rig_profile *rig
             wd_timeout, wd_expired ? "true" : "false", wd_meas, sup_coast_m_per_mps());
     for (i = 0; i < nc; i++) {
         fprintf(m.f, "    {\"name\": \"%s\", \"ok\": %s, \"message\": ", checks[i].name, checks[i].ok ? "true" : "false");
-        json_str(m.f, checks[i].message);
+        runlog_json_string(m.f, checks[i].message);
         fprintf(m.f, "}%s\n", i + 1 < nc ? "," : "");
     }
     fprintf(m.f, "  ],\n  \"ok\": %s,\n  \"last_voltage\": 0\n}\n", all_ok ? "true" : "false");

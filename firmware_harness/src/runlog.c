@@ -309,7 +309,7 @@ void runlog_free(runlog *l)
     l->path = l->tmp_path = NULL;
 }
 
-static void json_string(FILE *f, const char *s)
+void runlog_json_string(FILE *f, const char *s)
 {
     if (s == NULL) {
         fputs("null", f);
@@ -339,11 +339,11 @@ static void json_number(FILE *f, double v)
 static void json_column(FILE *f, int first, const char *name, const char *unit, const char *meaning)
 {
     fputs(first ? "\n    {\"name\": " : ",\n    {\"name\": ", f);
-    json_string(f, name);
+    runlog_json_string(f, name);
     fputs(", \"unit\": ", f);
-    json_string(f, unit);
+    runlog_json_string(f, unit);
     fputs(", \"meaning\": ", f);
-    json_string(f, meaning);
+    runlog_json_string(f, meaning);
     fputc('}', f);
 }
 
@@ -371,18 +371,18 @@ int runlog_write_summary(const char *csv_path, const run_summary *s, char *err, 
         free(tmp);
         return -1;
     }
-    fputs("{\n  \"config_sha256\": ", f); json_string(f, s->config_sha256);
-    fputs(",\n  \"manifest_sha256\": ", f); json_string(f, s->manifest_sha256);
-    fputs(",\n  \"backend\": ", f); json_string(f, s->backend);
-    fputs(",\n  \"board\": ", f); json_string(f, s->board);
-    fputs(",\n  \"io_mode\": ", f); json_string(f, s->io_mode);
-    fputs(",\n  \"controller\": ", f); json_string(f, s->controller);
-    fputs(",\n  \"sensor\": ", f); json_string(f, s->sensor);
-    fputs(",\n  \"reference\": ", f); json_string(f, s->reference);
+    fputs("{\n  \"config_sha256\": ", f); runlog_json_string(f, s->config_sha256);
+    fputs(",\n  \"manifest_sha256\": ", f); runlog_json_string(f, s->manifest_sha256);
+    fputs(",\n  \"backend\": ", f); runlog_json_string(f, s->backend);
+    fputs(",\n  \"board\": ", f); runlog_json_string(f, s->board);
+    fputs(",\n  \"io_mode\": ", f); runlog_json_string(f, s->io_mode);
+    fputs(",\n  \"controller\": ", f); runlog_json_string(f, s->controller);
+    fputs(",\n  \"sensor\": ", f); runlog_json_string(f, s->sensor);
+    fputs(",\n  \"reference\": ", f); runlog_json_string(f, s->reference);
     fputs(",\n  \"frequency\": ", f); json_number(f, s->frequency_hz);
     fputs(",\n  \"amplitude\": ", f); json_number(f, s->amplitude_m);
     fputs(",\n  \"offset\": ", f); json_number(f, s->offset_m);
-    fputs(",\n  \"fault\": ", f); json_string(f, s->fault);
+    fputs(",\n  \"fault\": ", f); runlog_json_string(f, s->fault);
     fputs(",\n  \"T_s\": ", f); json_number(f, s->T_s);
     fputs(",\n  \"duration\": ", f); json_number(f, s->duration_s);
     fprintf(f, ",\n  \"steps\": %ld", s->steps);
@@ -391,7 +391,7 @@ int runlog_write_summary(const char *csv_path, const run_summary *s, char *err, 
     else
         fputs(",\n  \"stop_step\": null", f);
     fprintf(f, ",\n  \"paced\": %s", s->paced ? "true" : "false");
-    fputs(",\n  \"realtime\": ", f); json_string(f, s->realtime);
+    fputs(",\n  \"realtime\": ", f); runlog_json_string(f, s->realtime);
     fprintf(f, ",\n  \"overruns\": %ld", s->overruns);
     fprintf(f, ",\n  \"worst_latency_ns\": %lld", s->worst_latency_ns);
     fprintf(f, ",\n  \"skipped_periods\": %ld", s->skipped_periods);
@@ -410,17 +410,17 @@ int runlog_write_summary(const char *csv_path, const run_summary *s, char *err, 
     }
     fputs(",\n  \"wall_time_s\": ", f); json_number(f, s->wall_time_s);
     fputs(",\n  \"last_voltage\": ", f); json_number(f, s->last_voltage);
-    fputs(",\n  \"exit_reason\": ", f); json_string(f, s->exit_reason);
+    fputs(",\n  \"exit_reason\": ", f); runlog_json_string(f, s->exit_reason);
     fprintf(f, ",\n  \"exit_code\": %d", s->exit_code);
-    fputs(",\n  \"detail\": ", f); json_string(f, s->detail);
+    fputs(",\n  \"detail\": ", f); runlog_json_string(f, s->detail);
     fputs(",\n  \"structure_sha256\": ", f);
-    json_string(f, s->structure_sha256);
+    runlog_json_string(f, s->structure_sha256);
     if (s->gains != NULL) {
         int j;
         fputs(",\n  \"gains\": {", f);
         for (j = 0; j < s->np; j++) {
             fputs(j == 0 ? "" : ", ", f);
-            json_string(f, s->param_names[j]);
+            runlog_json_string(f, s->param_names[j]);
             fputs(": ", f);
             json_number(f, (double)s->gains[j]);
         }
@@ -436,15 +436,15 @@ int runlog_write_summary(const char *csv_path, const run_summary *s, char *err, 
     }
     if (s->scenario_name != NULL) {
         fputs(",\n  \"scenario\": {\"name\": ", f);
-        json_string(f, s->scenario_name);
+        runlog_json_string(f, s->scenario_name);
         fputs(", \"sha256\": ", f);
-        json_string(f, s->scenario_sha256);
+        runlog_json_string(f, s->scenario_sha256);
         fputc('}', f);
     } else {
         fputs(",\n  \"scenario\": null", f);
     }
     fputs(",\n  \"number_format\": ", f);
-    json_string(f, s->full_precision ? "full (%.17g)" : "schema (lfjc_log_schema.h)");
+    runlog_json_string(f, s->full_precision ? "full (%.17g)" : "schema (lfjc_log_schema.h)");
     fputs(",\n  \"columns\": [", f);
     write_columns(f, s);
     fputs("\n  ]\n}\n", f);

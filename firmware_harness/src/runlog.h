@@ -112,11 +112,15 @@ typedef struct {
     const char *scenario_sha256; /* and the scenario TOML's SHA-256 */
 } run_summary;
 
-/* Writes <csv_path>.json. Returns 0, or -1 with err set. */
+/* s as a JSON string (quotes, backslashes escaped, control characters as \u00XX; NULL as
+ * null): the one JSON string writer of the harness (the sidecar, the rig reports). */
+void runlog_json_string(FILE *f, const char *s);
+
 /* A temporary file beside a target: ``tmpl`` ends in XXXXXX, replaced in place (mkstemp:
  * O_EXCL, never follows a planted name); mode 0666 less the umask. NULL and errno on failure. */
 FILE *runlog_open_tmp(char *tmpl);
 
+/* Writes <csv_path>.json. Returns 0, or -1 with err set. */
 int runlog_write_summary(const char *csv_path, const run_summary *s, char *err, size_t errlen);
 
 #endif

@@ -178,5 +178,22 @@ int main(int argc, char **argv)
     CHECK(tmp_exists(path), "the temporary file exists while open"); ok++;
     runlog_free(&l);
     CHECK(!tmp_exists(path) && !tu_exists(path), "free removes it and writes no log"); ok++;
+
+    /* 5. The one JSON string writer: quotes, backslashes and control characters escaped
+     * (a rig report's message with a carriage return stays valid JSON), NULL as null. */
+    {
+        char buf[128];
+        size_t got;
+        FILE *f = tmpfile();
+        CHECK(f != NULL, "tmpfile");
+        runlog_json_string(f, "a\"b\\c\r\x01");
+        fputc(' ', f);
+        runlog_json_string(f, NULL);
+        rewind(f);
+        got = fread(buf, 1, sizeof buf - 1, f);
+        buf[got] = '\0';
+        fclose(f);
+        CHECK(strcmp(buf, "\"a\\\"b\\\\c\\u000d\\u0001\" null") == 0, "JSON string: %s", buf); ok++;
+    }
     return tu_finish("test_runlog", ok);
 }
