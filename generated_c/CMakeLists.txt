@@ -43,7 +43,10 @@ set(LFJC_GENERATED_PUBLIC_HEADERS
 include(GNUInstallDirs)
 set(LFJC_GENERATED_INCLUDE "${CMAKE_INSTALL_INCLUDEDIR}/lfjc_generated")
 
-find_library(LFJC_LIBM m)
+# libm by name, where the platform has one: the exported targets then say "m", not one
+# machine's path to it.
+include(CheckLibraryExists)
+check_library_exists(m floor "" LFJC_HAVE_LIBM)
 
 function(lfjc_generated_library target export_name subdir)
   list(TRANSFORM LFJC_GENERATED_SOURCES PREPEND "${CMAKE_CURRENT_SOURCE_DIR}/${subdir}"
@@ -59,8 +62,8 @@ function(lfjc_generated_library target export_name subdir)
   if(CMAKE_C_COMPILER_ID MATCHES "GNU|Clang")
     target_compile_options(${target} PRIVATE -ffp-contract=off)
   endif()
-  if(LFJC_LIBM)
-    target_link_libraries(${target} PUBLIC ${LFJC_LIBM})
+  if(LFJC_HAVE_LIBM)
+    target_link_libraries(${target} PUBLIC m)
   endif()
   list(TRANSFORM LFJC_GENERATED_PUBLIC_HEADERS PREPEND "${CMAKE_CURRENT_SOURCE_DIR}/${subdir}"
        OUTPUT_VARIABLE hdrs)

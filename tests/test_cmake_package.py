@@ -86,6 +86,9 @@ def test_consumer_with_find_package_after_install(tmp_path, expected):
     _cmake("--install", tmp_path / "pkg", "--prefix", prefix)
     assert (prefix / "include" / "lfjc_generated" / "single" / "lfjc_agdi.h").is_file()
     assert not list(prefix.rglob("*_casadi.h")), "CasADi's private headers are not part of the API"
+    exported = "".join(p.read_text() for p in prefix.rglob("*Targets*.cmake"))
+    assert "INTERFACE_LINK_LIBRARIES" in exported and "libm" not in exported, \
+        "the installed package names libm as 'm', not one machine's path to it"
     src = _consumer(tmp_path / "src", "find_package", "generated")
     u = _build_and_run(src, tmp_path / "build", f"-DCMAKE_PREFIX_PATH={prefix}")
     assert u == pytest.approx(expected, rel=1e-12, abs=1e-15)
