@@ -190,10 +190,11 @@ def _columns_arg(text):
         raise argparse.ArgumentTypeError(str(exc).removeprefix("--columns: ")) from None
 
 
-COLUMNS_HELP = ("map a log's columns or .mat signals onto t,r,x_c,x_jc,u: NAME=SOURCE[*FACTOR],... "
+COLUMNS_HELP = ("map a log's columns or .mat signals onto t,r,x_c,x_jc,u (or the measured "
+                "y_x_c,y_x_jc; velocities v_c,v_jc,y_v_c,y_v_jc are not needed): NAME=SOURCE[*FACTOR],... "
                 "(SOURCE a CSV column, .mat variable or signal label, or VAR:K for row K of a QUARC "
-                "matrix / column K of a Simulink structure's values; FACTOR scales to SI, e.g. "
-                "x_c=pos_mm*0.001)")
+                "matrix / column K of a Simulink structure's values, of a Simulink or Scope array; "
+                "FACTOR scales to SI, e.g. x_c=pos_mm*0.001)")
 
 
 # --- output paths: all checked before any work starts ------------------------------------
@@ -1018,8 +1019,11 @@ def cmd_identify(args) -> int:
     bad = [n for n, v in zip(ident.names, ident.values) if not math.isfinite(float(v))]
     if bad:
         raise UsageError(f"identification gave a non-finite {bad[0]}; nothing written")
+    from lfjc.core.log_schema import TRUE_POSITIONS
+    rig = " (no measured positions in the log: read as the encoder positions of a rig log)" \
+        if log.position_columns == TRUE_POSITIONS else ""
     print(f"log {log.path}: {log.t.size} samples, T_s = {log.T_s:g} s, positions from "
-          f"{','.join(log.position_columns)}")
+          f"{','.join(log.position_columns)}{rig}")
     print(ident.report())
     fits = None
     if plot is not None or validate is not None:
@@ -1608,7 +1612,10 @@ def build_parser() -> argparse.ArgumentParser:
     tc2.set_defaults(func=cmd_tuned_compare)
 
     i = sub.add_parser("identify", help="fit K_s, m_jc, B_eq, B_eqjc (and friction) to a run log")
-    i.add_argument("log", help="run log (as for analyze: CSV, CSV with --columns, or .mat); velocities not needed")
+    i.add_argument("log", help="run log (as for analyze: CSV, CSV with --columns, or .mat); velocities not "
+                               "needed. Fitted to the measured positions y_x_c,y_x_jc; a log without "
+                               "them (a rig log of QUARC, Simulink or a CSV, its encoder positions "
+                               "mapped onto x_c,x_jc) to its x_c,x_jc")
     i.add_argument("--columns", type=_columns_arg, help=COLUMNS_HELP)
     i.add_argument("--config", help="starting config (default configs/lfjc_default.toml)")
     i.add_argument("--save-config", metavar="FILE", help="identified config (complete TOML) to write")

@@ -41,7 +41,8 @@ from dataclasses import dataclass
 
 __all__ = ["Column", "COLUMNS", "SIMULATED", "MEASURED_LAYOUT", "TRUE_STATE", "MEASURED",
            "HARNESS_TIMING", "column", "fmt", "sidecar_columns", "normalise", "positions",
-           "DIGITS", "FULL_DIGITS", "c_header"]
+           "measured_positions", "TRUE_POSITIONS", "MEASURED_POSITIONS", "DIGITS", "FULL_DIGITS",
+           "c_header"]
 
 DIGITS = 9          # every column not listed otherwise
 FULL_DIGITS = 17    # round-trips a double
@@ -83,6 +84,8 @@ COLUMNS: dict[str, Column] = {c.name: c for c in _ALL}
 TRUE_STATE = ("x_c", "x_jc", "v_c", "v_jc")
 MEASURED = ("y_x_c", "y_x_jc", "y_v_c", "y_v_jc")
 HARNESS_TIMING = ("late", "latency_us")
+TRUE_POSITIONS = TRUE_STATE[:2]     # x_c, x_jc
+MEASURED_POSITIONS = MEASURED[:2]   # y_x_c, y_x_jc
 # The leading columns of each layout (the reader requires one of them, all finite).
 SIMULATED = ("t", "r", *TRUE_STATE, "u")
 MEASURED_LAYOUT = ("t", "r", *MEASURED, "u")
@@ -127,6 +130,21 @@ def positions(cols: dict) -> tuple[str, str]:
     if "x_c" in cols and "x_jc" in cols:
         return "x_c", "x_jc"
     return "y_x_c", "y_x_jc"
+
+
+def measured_positions(cols: dict) -> tuple[str, str] | None:
+    """The position columns a fit to measurements (identification) uses: the measured ones
+    (``y_x_c, y_x_jc``) when the log has them; in a log without any measured position, the
+    true-position names ``x_c, x_jc``, read as what the encoders gave. That is a rig log
+    written by other software (a QUARC or Simulink model, a CSV of another tool, mapped with
+    ``--columns``): it records the encoder positions of both carts and the commanded voltage,
+    and no true state, which only a simulator knows. ``None`` when neither pair is complete
+    (or the measured pair is incomplete)."""
+    if all(n in cols for n in MEASURED_POSITIONS):
+        return MEASURED_POSITIONS
+    if all(n in cols for n in TRUE_POSITIONS) and not any(n in cols for n in MEASURED_POSITIONS):
+        return TRUE_POSITIONS
+    return None
 
 
 def c_header() -> str:

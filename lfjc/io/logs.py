@@ -171,7 +171,10 @@ def _read_stream(fh, path, require_final_newline: bool, finite=None) -> dict:
         raise LogError(f"{path}: line {lineno}: last line has no line end (truncated log?)")
     if n < 2:
         raise LogError(f"{path}: line {lineno + 1}: fewer than two samples")
-    return log_schema.normalise({name: np.frombuffer(c, dtype=float) for name, c in zip(names, cols)})
+    out = {name: np.frombuffer(c, dtype=float) for name, c in zip(names, cols)}
+    # the project's own layout only: a foreign header (``finite``) is read by the names the
+    # --columns mapping gives it, whatever they are
+    return log_schema.normalise(out) if finite is None else out
 
 
 def _explain_bad_row(path, lineno, body, names, nreq):
@@ -234,8 +237,13 @@ def log_metrics(cols: dict, square: bool | None = None, path="log") -> dict:
 CANONICAL = {"t": "s", "r": "m", "x_c": "m", "x_jc": "m", "v_c": "m/s", "v_jc": "m/s", "u": "V"}
 _ALIASES: dict = {}          # other spellings of a canonical name in a named layout -> canonical
 # A position or velocity is there when the log has it true (a simulation: x_c) or measured (a
-# harness or rig log: y_x_c, lfjc.core.log_schema); the analyses pick with log_schema.positions.
+# harness or rig log: y_x_c, lfjc.core.log_schema); the metrics pick with log_schema.positions,
+# identification with log_schema.measured_positions (in a log without measured positions, the
+# true-position names are what the encoders read: a rig log of QUARC, Simulink or a CSV).
 _MEASURED = dict(zip(log_schema.TRUE_STATE, log_schema.MEASURED))
+# The names --columns maps onto: the canonical ones and the measured ones, with their units.
+MAPPABLE = {**CANONICAL, **{m: CANONICAL[n] for n, m in _MEASURED.items()}}
+_POSITIONS = log_schema.TRUE_POSITIONS + log_schema.MEASURED_POSITIONS
 
 
 def _present(cols, name) -> bool:
@@ -244,6 +252,22 @@ def _present(cols, name) -> bool:
 
 def _needed(name, need) -> bool:
     return name in need or any(_MEASURED.get(n) == name for n in need)
+
+
+def _positions_problem(cols) -> str | None:
+    """Why ``cols`` has no usable positions (``None``: it has both carts' true positions
+    ``x_c, x_jc`` or both measured ones ``y_x_c, y_x_jc``)."""
+    tp, mp = log_schema.TRUE_POSITIONS, log_schema.MEASURED_POSITIONS
+    if all(n in cols for n in tp) or all(n in cols for n in mp):
+        return None
+    have = [n for n in _POSITIONS if n in cols]
+    true, measured = f"{','.join(tp)} (true, or a rig log's encoder positions)", f"{','.join(mp)} (measured)"
+    if not have:
+        return f"no positions: neither {true} nor {measured}"
+    return (f"positions {','.join(have)} only: both carts' positions are needed, as {true} "
+            f"or as {measured}")
+
+
 MAX_MAT_BYTES = 256 << 20    # a .mat is loaded whole: 256 MiB (1 h at 1 kHz, 4 signals, is 115 MB)
 LOG_SUFFIXES = (".csv", ".mat")
 _SOURCE = re.compile(r"(?P<var>[A-Za-z_][A-Za-z0-9_]*)(?::(?P<k>[0-9]+))?(?:\*(?P<f>" + _DECIMAL + r"))?\Z")
@@ -252,7 +276,10 @@ _SOURCE = re.compile(r"(?P<var>[A-Za-z_][A-Za-z0-9_]*)(?::(?P<k>[0-9]+))?(?:\*(?
 def parse_columns(text: str) -> dict:
     """The ``--columns`` mapping ``NAME=SOURCE[*FACTOR],...`` as ``{name: (var, k, factor)}``.
 
-    ``NAME`` is one of :data:`CANONICAL`; ``SOURCE`` is a CSV column or ``.mat`` variable /
+    ``NAME`` is one of :data:`MAPPABLE`: a canonical name (``t, r, x_c, x_jc, v_c, v_jc, u``)
+    or a measured one (``y_x_c, y_x_jc, y_v_c, y_v_jc``); a rig log mapped onto ``x_c, x_jc``
+    without measured positions is identified from them
+    (:func:`lfjc.core.log_schema.measured_positions`). ``SOURCE`` is a CSV column or ``.mat`` variable /
     signal label, or ``VAR:K`` (row ``K`` of a QUARC matrix ``VAR``, row 1 being its time;
     column ``K`` of ``VAR.signals.values`` for a Simulink structure); ``FACTOR`` multiplies
     the values into SI units (``x_c=pos_mm*0.001``). Raises :class:`LogError`.
@@ -266,8 +293,8 @@ def parse_columns(text: str) -> dict:
         name, src = name.strip(), src.strip()
         if not eq or not name:
             raise LogError(f"--columns: {item[:60]!r} is not NAME=SOURCE[*FACTOR]")
-        if name not in CANONICAL:
-            raise LogError(f"--columns: unknown name {name[:40]!r}, expected one of {','.join(CANONICAL)}")
+        if name not in MAPPABLE:
+            raise LogError(f"--columns: unknown name {name[:40]!r}, expected one of {','.join(MAPPABLE)}")
         if name in out:
             raise LogError(f"--columns: {name} given twice")
         m = _SOURCE.match(src)
@@ -292,14 +319,17 @@ def load_log(path, columns=None, need=("t", "r", "x_c", "x_jc", "u"),
     - ``.csv`` with ``columns`` (a ``--columns`` string or :func:`parse_columns` dict): any
       header of plain names; each mapped column scaled by its factor.
     - ``.mat`` (MATLAB v5/v7, read by ``scipy.io.loadmat``, at most ``MAX_MAT_BYTES``): named
-      variables (what ``lfjc simulate --log X.mat`` writes), a Simulink "To Workspace"
-      structure with time (``S.time``, ``S.signals.values``; signal labels are names), or a
-      QUARC "To Host File" matrix (row 1 time, one row per signal; needs ``columns``).
-      v7.3 (HDF5) files are refused.
+      variables (what ``lfjc simulate --log X.mat`` writes), a Simulink "To Workspace" or
+      Scope structure with time (``S.time``, ``S.signals.values``; signal labels are names),
+      a Simulink "Structure" or "Array" (time in ``tout``), or a QUARC "To Host File" matrix
+      (row 1 time, one row per signal; needs ``columns``), MATLAB v4 (as QUARC writes it) or
+      v5/v7. v7.3 (HDF5) files are refused.
 
-    ``need``: the canonical names that must be present (velocities are optional for
-    ``analyze`` and ``identify``). Returns the columns as 1-D float arrays; ``t`` strictly
-    increasing, the needed columns finite. Raises :class:`LogError` (one line).
+    ``need``: the canonical names that must be present, each true or measured (velocities are
+    optional for ``analyze`` and ``identify``); positions as a pair of one kind, ``x_c, x_jc``
+    or ``y_x_c, y_x_jc`` (or both). Returns the columns as 1-D float arrays, named as the
+    mapping names them; ``t`` strictly increasing, the needed columns finite. Raises
+    :class:`LogError` (one line).
     """
     path = Path(path)
     mapping = parse_columns(columns) if isinstance(columns, str) else columns
@@ -319,10 +349,15 @@ def load_log(path, columns=None, need=("t", "r", "x_c", "x_jc", "u"),
         cols = {n: raw[v] * f if f != 1.0 else raw[v] for n, (v, k, f) in mapping.items()}
         if mapping["t"][2] != 1.0:
             _check_time(path, cols["t"])
-    missing = [n for n in need if not _present(cols, n)]
-    if missing:
-        hint = "" if mapping is not None else " (map it with --columns NAME=SOURCE)"
-        raise LogError(f"{path}: no {missing[0]} signal{hint}")
+    for n in need:
+        if n in _POSITIONS:
+            problem = _positions_problem(cols)
+            if problem:
+                hint = "" if mapping is not None else " (map them with --columns NAME=SOURCE)"
+                raise LogError(f"{path}: {problem}{hint}")
+        elif not _present(cols, n):
+            hint = "" if mapping is not None else " (map it with --columns NAME=SOURCE)"
+            raise LogError(f"{path}: no {n} signal{hint}")
     return cols
 
 
@@ -458,7 +493,10 @@ def _vector(a):
 def _mat_signals(path, vars_: dict):
     """``({key: 1-D array}, {var: its time})`` of every signal in a loaded .mat: named
     vectors (``key`` their name), QUARC matrices (``VAR:K`` for row K, row 1 the time),
-    Simulink structures with time (``VAR:K`` for column K of the values, and the labels)."""
+    Simulink structures with time (``VAR:K`` for column K of the values, numbered across the
+    ports of a Scope's ``signals`` array, and the labels), Simulink "Structure" (its time
+    empty: the time is another variable, ``tout``) and "Array" matrices, a Scope's included
+    (``VAR:K`` for column K, no time of their own: ``--columns t=tout`` or ``t=VAR:1``)."""
     signals, times = {}, {}
     for name, v in vars_.items():
         v = np.asarray(v)
@@ -466,11 +504,14 @@ def _mat_signals(path, vars_: dict):
             if v.size != 1 or "time" not in v.dtype.names or "signals" not in v.dtype.names:
                 continue
             s = v.flat[0]
-            t = _vector(s["time"])
-            if t is None or t.size < 2:
-                raise LogError(f"{path}: {name}.time is not a time vector (save with the "
-                               f"'Structure With Time' format)")
-            times[name] = t
+            if np.asarray(s["time"]).size == 0:   # Simulink "Structure": time in tout (--columns t=tout)
+                t = None
+            else:
+                t = _vector(s["time"])
+                if t is None or t.size < 2:
+                    raise LogError(f"{path}: {name}.time is not a time vector (save with the "
+                                   f"'Structure With Time' format)")
+                times[name] = t
             sig = np.asarray(s["signals"])
             if sig.dtype.names is None or "values" not in sig.dtype.names:
                 raise LogError(f"{path}: {name}.signals is not a structure with values (save with the "
@@ -487,7 +528,9 @@ def _mat_signals(path, vars_: dict):
                     raise LogError(f"{path}: {name}.signals.values is empty")
                 if vals.ndim == 1:
                     vals = vals[:, None]
-                if vals.shape[0] != t.size and vals.shape[1] == t.size:
+                if t is not None and vals.shape[0] != t.size and vals.shape[1] == t.size:
+                    vals = vals.T
+                elif t is None and vals.shape[0] == 1:   # a row vector: one signal
                     vals = vals.T
                 label = _label(port)
                 labels = [x.strip() for x in label.split(",")] if label else []

@@ -75,9 +75,13 @@ def read_log(path, columns=None) -> Log:
     CSV, at least ``MIN_SAMPLES`` samples, a uniform time step). Velocities are not needed.
 
     Positions are the measured ``y_x_c, y_x_jc`` columns (:mod:`lfjc.core.log_schema`: what the
-    encoders read, in a simulated and in a rig log alike). Raises :class:`lfjc.io.logs.LogError`
-    with one line naming the file and the line.
+    encoders read, in a simulated and in a rig log alike). A log without measured positions (a
+    rig log of QUARC, Simulink or another tool, its encoder positions mapped onto ``x_c, x_jc``
+    by ``columns``) is fitted to its ``x_c, x_jc``, read as the encoder positions
+    (:func:`lfjc.core.log_schema.measured_positions`); ``Log.position_columns`` names the pair
+    used. Raises :class:`lfjc.io.logs.LogError` with one line naming the file and the line.
     """
+    from lfjc.core.log_schema import MEASURED_POSITIONS, TRUE_POSITIONS, measured_positions
     from lfjc.io.logs import load_log
 
     # streamed for a CSV; a cut-off CSV log is refused
@@ -95,11 +99,15 @@ def read_log(path, columns=None) -> Log:
         raise LogError(f"{path}: line {k + 3}: time step {dt[k]:.6g} s differs from the log's period "
                        f"{period:.6g} s (missing or repeated samples)")
     T_s = float((t[-1] - t[0]) / (n - 1))
-    # Measured positions: every log has them (lfjc.core.log_schema; a pre-schema harness log's
-    # x_c, x_jc were renamed to y_* by the reader).
-    names = ("y_x_c", "y_x_jc")
-    if not all(n in cols for n in names):
-        raise LogError(f"{path}: line 1: no measured positions (y_x_c, y_x_jc) to identify from")
+    # Measured positions: the project's logs have them (lfjc.core.log_schema; a pre-schema
+    # harness log's x_c, x_jc were renamed to y_* by the reader); a foreign rig log has its
+    # encoder positions under x_c, x_jc.
+    names = measured_positions(cols)
+    if names is None:
+        have = [n for n in MEASURED_POSITIONS + TRUE_POSITIONS if n in cols]
+        raise LogError(f"{path}: line 1: no measured positions to identify from: {','.join(MEASURED_POSITIONS)}, "
+                       f"or {','.join(TRUE_POSITIONS)} in a log without measured ones (the log has "
+                       f"{','.join(have) or 'none of them'})")
     pos = np.column_stack([cols[names[0]], cols[names[1]]])
     if not np.all(np.isfinite(pos)):
         k = int(np.flatnonzero(~np.all(np.isfinite(pos), axis=1))[0])
