@@ -4,6 +4,7 @@ atomically and recovered after an interrupted swap (issue: safe stop, cache inte
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 
@@ -145,3 +146,36 @@ def test_interrupt_while_writing_keeps_the_old_tree(tmp_path):
         tree.write_tree({"a.c": b"2"}, out, write=interrupted)
     assert tree.read_tree(out) == {"a.c": b"1"}
     assert [p.name for p in tmp_path.iterdir()] == ["gen"]
+
+
+def test_a_compile_is_announced_on_a_terminal_and_silent_elsewhere(cache, tmp_path):
+    """The first simulation of a structure compiles for seconds: a terminal is told, with the
+    time it took; stderr that is not a terminal gets nothing."""
+    import pty
+    import select
+
+    code = ("import casadi as ca; from lfjc.core import native; x = ca.SX.sym('x'); "
+            "native.compile_function(ca.Function('lfjc_notice_probe', [x], [3 * x + 1]))")
+    env = {**os.environ, "LFJC_CACHE_DIR": str(cache)}
+    p = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert p.returncode == 0 and p.stderr == "", p.stderr
+    shutil.rmtree(cache)
+    master, slave = pty.openpty()
+    proc = subprocess.Popen([sys.executable, "-c", code], env=env, stdin=subprocess.DEVNULL,
+                            stdout=subprocess.DEVNULL, stderr=slave)
+    os.close(slave)
+    out = b""
+    while True:
+        r, _, _ = select.select([master], [], [], 60)
+        try:
+            chunk = os.read(master, 4096) if r else b""
+        except OSError:  # the child closed its end
+            chunk = b""
+        if not chunk:
+            break
+        out += chunk
+    assert proc.wait(timeout=60) == 0
+    os.close(master)
+    text = out.decode()
+    assert text.startswith("lfjc: compiling lfjc_notice_probe (once: it is cached in ") and " done in " in text, text
+    assert text.count("\n") == 1, text

@@ -164,9 +164,36 @@ def compile_function(fn: ca.Function, also=(), suffix: str = "") -> Path:
     if not verified(so):
         # Compiled in a private temporary folder under a fixed relative name, so the
         # library's bytes (its FILE symbol included) do not depend on the process.
-        with tempfile.TemporaryDirectory(dir=d, prefix=".build-") as work:
+        with _notice(f"compiling {name} (once: it is cached in {d})"), \
+                tempfile.TemporaryDirectory(dir=d, prefix=".build-") as work:
             Path(work, f"{stem}.c").write_text(src)
             subprocess.run([_compiler(), *CFLAGS, "-fPIC", "-shared", f"{stem}.c", "-o", "lib.so",
                             "-lm"], check=True, capture_output=True, cwd=work)
             store(Path(work, "lib.so"), so)
     return so
+
+
+class _notice:
+    """A one-line notice on a terminal's stderr for a wait that may take seconds (``lfjc:
+    WHAT ...``, then ``done in N s`` on the same line); nothing when stderr is not a terminal,
+    so that logs, pipes and the one-line error promise are untouched."""
+
+    def __init__(self, what: str):
+        import sys
+        self.what, self.stream = what, sys.stderr
+        self.on = hasattr(self.stream, "isatty") and self.stream.isatty()
+
+    def __enter__(self):
+        import time
+        self.t0 = time.monotonic()
+        if self.on:
+            self.stream.write(f"lfjc: {self.what} ...")
+            self.stream.flush()
+        return self
+
+    def __exit__(self, kind, exc, tb):
+        import time
+        if self.on:
+            self.stream.write(f" done in {time.monotonic() - self.t0:.1f} s\n" if kind is None else " failed\n")
+            self.stream.flush()
+        return False
