@@ -1147,9 +1147,64 @@ def _tune_progress(k: int, cost: float, best: float) -> None:
     print(f"lfjc tune: iteration {k}: cost {cost:.6g}, best {best:.6g}", file=sys.stderr, flush=True)
 
 
-def cmd_tune(args) -> int:
-    from lfjc.core.config import parse_config
+class _TuneParser(_Parser):
+    """The ``tune`` subparser: keeps its arguments as typed (``args.typed_args``), for the
+    command line recorded in the header of the written config."""
+
+    def parse_known_args(self, args=None, namespace=None):
+        ns, rest = super().parse_known_args(args, namespace)
+        ns.typed_args = list(sys.argv[1:] if args is None else args)
+        return ns, rest
+
+
+def _tune_command(args) -> str | None:
+    """``lfjc tune`` and its arguments exactly as given, shell-quoted."""
+    import shlex
+    typed = getattr(args, "typed_args", None)
+    return None if typed is None else shlex.join(["lfjc", "tune", *typed])
+
+
+def _tune_check_and_write(args, text: str, out, controller: str):
+    """The margin check of a tuned config (``lfjc.studies.tune.margin_check``: the loop as it
+    runs, on the nominal and ``--robust N`` (default 8) sampled plants), then the write: only
+    when every target is met, or with --allow-unsafe; the margins go into its header either
+    way. Returns ``(check, written)``."""
     from lfjc.core.atomic import write_text_atomic
+    from lfjc.core.config import parse_config
+    from lfjc.studies.tune import CHECK_PLANTS, TuneError, insert_header, margin_check
+    tuned = parse_config(text, str(out))  # the output must load before it is written
+    try:
+        chk = margin_check(tuned, controller, plants=args.robust or CHECK_PLANTS, seed=args.seed)
+    except TuneError as exc:
+        raise UsageError(str(exc)) from None
+    text = insert_header(text, chk.header_lines(allowed=args.allow_unsafe))
+    parse_config(text, str(out))
+    written = bool(chk.met or args.allow_unsafe)
+    if written:
+        write_text_atomic(out, text)
+    return chk, written
+
+
+def _tune_verdict(chk, out, written: bool) -> int:
+    """Exit code of ``lfjc tune`` after the margin check: 0 when the targets are met; with
+    --allow-unsafe 0 and a warning line; otherwise 1 and one error line (nothing written)."""
+    if chk.met:
+        return 0
+    if written:
+        print(f"lfjc: warning: {chk.error()}; wrote {out} anyway (--allow-unsafe)", file=sys.stderr)
+        return 0
+    _DEPRECATED.clear()  # the error stays one line, as for every other error
+    print(f"lfjc: error: {chk.error()}; {out} not written (--allow-unsafe writes it anyway)", file=sys.stderr)
+    return 1
+
+
+def _tune_print_check(args, chk) -> None:
+    """The margins table on stdout (with --json the margins are in the JSON object)."""
+    if not args.json:
+        print("\n".join(chk.table()))
+
+
+def cmd_tune(args) -> int:
     from lfjc.studies.tune import TuneError, tune
 
     cfg = _load(args)
@@ -1194,23 +1249,23 @@ def cmd_tune(args) -> int:
                  w_xc=args.weight_xc, bound_factor=args.bound_factor, bounds=bounds,
                  rms_limit=args.rms_limit, max_iter=args.max_iter, duration=args.duration,
                  verbose=args.verbose, path=args.path, sim_cfg=sim_cfg, plant_scenario=plant_scenario,
-                 progress=None if (args.quiet or args.verbose) else _tune_progress)
+                 progress=None if (args.quiet or args.verbose) else _tune_progress, command=_tune_command(args))
     except TuneError as exc:
         raise UsageError(str(exc)) from None
-    parse_config(r.config_text, str(out))  # the output must load before it is written
-    write_text_atomic(out, r.config_text)
+    chk, written = _tune_check_and_write(args, r.config_text, out, r.controller)
     if args.json:
         print(json.dumps({
-            "controller": r.controller, "out": str(out), "status": r.status, "success": r.success,
+            "controller": r.controller, "out": str(out), "written": written, "status": r.status,
+            "success": r.success,
             "iterations": r.iterations, "wall_s": r.wall_s, "cost0": r.cost0, "cost": r.cost,
             "tuned": {k: [a, b] for k, a, b in zip(r.keys, r.v0.tolist(), r.v.tolist())},
             "held": r.held, "metrics0": r.metrics0, "metrics": r.metrics, "rho0": r.rho0,
             "rho": r.rho, "rho_max": r.rho_max, "settings": r.settings,
-            "rejected_trial_points": r.rejected, "evaluations": r.evaluations,
+            "rejected_trial_points": r.rejected, "evaluations": r.evaluations, "margin_check": chk.to_json(),
             "units": {"itae": "m s^2", "u": "V", "T": "s"}}, sort_keys=True))
-        return 0
+        return _tune_verdict(chk, out, written)
     print(f"{r.controller}: IPOPT {r.status} after {r.iterations} iterations, {r.wall_s:.1f} s; "
-          f"cost {r.cost0:.6g} -> {r.cost:.6g}; wrote {out}")
+          f"cost {r.cost0:.6g} -> {r.cost:.6g}; {f'wrote {out}' if written else 'not written'}")
     for k, a, b in zip(r.keys, r.v0, r.v):
         print(f"  {k:<36} {a:>12.6g} -> {b:<12.6g}")
     if r.held:
@@ -1221,17 +1276,18 @@ def cmd_tune(args) -> int:
         print(f"  {s:<6} T = {T:g} s  ITAE x_c {m0['itae_xc']:.5g} -> {m1['itae_xc']:.5g} m s^2   "
               f"ITAE x_jc {m0['itae_xjc']:.5g} -> {m1['itae_xjc']:.5g} m s^2   "
               f"RMS u {m0['rms_u']:.3g} -> {m1['rms_u']:.3g} V")
-    print(f"  spectral radius of the linearized loop {r.rho0:.6f} -> {r.rho:.6f} (limit {r.rho_max:.6f})")
-    return 0
+    print(f"  spectral radius of the linearized loop of the cost ({r.settings['path']} sensing) {r.rho0:.6f} -> "
+          f"{r.rho:.6f} (limit {r.rho_max:.6f})")
+    _tune_print_check(args, chk)
+    return _tune_verdict(chk, out, written)
 
 
 def _tune_margins(args, cfg, out) -> int:
     """``lfjc tune --margins``: the margin line search of docs/tuning.md, section 8."""
-    from lfjc.core.atomic import write_text_atomic
-    from lfjc.core.config import parse_config
     from lfjc.studies.tune import TuneError, margin_line_search
     if args.path != "ideal" or args.plant_scenario or args.twin or args.bound or args.rms_limit:
-        raise UsageError("--margins takes only --controller, --robust, --seed, --config, --out, --json")
+        raise UsageError("--margins takes only --controller, --robust, --seed, --config, --save-config, --json, "
+                         "--allow-unsafe")
     if args.robust < 0:
         raise UsageError(f"--robust must be >= 0, got {args.robust}")
     plants = args.robust or 8
@@ -1240,26 +1296,28 @@ def _tune_margins(args, cfg, out) -> int:
     except TuneError as exc:
         raise UsageError(str(exc)) from None
     w = r["worst"]
-    text = (f"# lfjc tune --margins --controller {args.controller} --robust {plants} --seed {args.seed}: "
-            f"bandwidth scale {r['scale']:.6g} (docs/tuning.md, section 8)\n" + r["config"].to_toml())
-    parse_config(text, str(out))  # the output must load before it is written
-    write_text_atomic(out, text)
+    from lfjc.studies.tune import comment_safe
+    command = _tune_command(args) or (f"lfjc tune --margins --controller {args.controller} --robust {plants} "
+                                      f"--seed {args.seed}")
+    text = (f"# Tuned by `{comment_safe(command)}`: bandwidth scale {r['scale']:.6g} "
+            f"(docs/tuning.md, section 8)\n" + r["config"].to_toml())
+    chk, written = _tune_check_and_write(args, text, out, args.controller)
     if args.json:
-        print(json.dumps({"controller": args.controller, "out": str(out), "scale": r["scale"], "plants": plants,
-                          "seed": args.seed, "worst": w, "evaluations": len(r["evaluations"]),
-                          "wall_s": r["wall_s"]}, sort_keys=True))
-        return 0
+        print(json.dumps({"controller": args.controller, "out": str(out), "written": written, "scale": r["scale"],
+                          "plants": plants, "seed": args.seed, "worst": w, "evaluations": len(r["evaluations"]),
+                          "wall_s": r["wall_s"], "margin_check": chk.to_json()}, sort_keys=True))
+        return _tune_verdict(chk, out, written)
     print(f"{args.controller}: bandwidth scale {r['scale']:.4f} ({len(r['evaluations'])} evaluations, "
           f"{r['wall_s']:.1f} s); worst of {plants + 1} plants, rig loop with 1 sample of delay: "
           f"DM {w['delay_margin_samples']:.3g} samples, GM up {w['gain_margin_up_db']:.3g} dB, "
-          f"GM down {w['gain_margin_down_db']:.3g} dB, modulus margin {w['modulus_margin']:.4f}; wrote {out}")
-    return 0
+          f"GM down {w['gain_margin_down_db']:.3g} dB, modulus margin {w['modulus_margin']:.4f}; "
+          f"{f'wrote {out}' if written else 'not written'}")
+    _tune_print_check(args, chk)
+    return _tune_verdict(chk, out, written)
 
 
 def _tune_margin_constraints(args, cfg, out, scenario_files) -> int:
     """``lfjc tune --margin-constraints``: the robust tuner of docs/tuning.md, section 9."""
-    from lfjc.core.atomic import write_text_atomic
-    from lfjc.core.config import parse_config
     from lfjc.studies.robust_tune import robust_tune
     from lfjc.studies.tune import TuneError
     if args.margins or args.path != "ideal" or args.plant_scenario or args.twin or args.bound or args.rms_limit:
@@ -1277,35 +1335,37 @@ def _tune_margin_constraints(args, cfg, out, scenario_files) -> int:
         r = robust_tune(cfg, args.controller, n=args.robust or 8, seed=args.seed, scenarios=scenarios,
                         reference=args.scenario, w_xc=args.weight_xc, max_iter=args.max_iter,
                         max_wall_s=110.0 if args.max_wall is None else args.max_wall, duration=args.duration,
-                        verbose=args.verbose, progress=None if (args.quiet or args.verbose) else _tune_progress)
+                        verbose=args.verbose, progress=None if (args.quiet or args.verbose) else _tune_progress,
+                        command=_tune_command(args))
     except TuneError as exc:
         raise UsageError(str(exc)) from None
-    parse_config(r.config_text, str(out))  # the output must load before it is written
-    write_text_atomic(out, r.config_text)
+    chk, written = _tune_check_and_write(args, r.config_text, out, r.controller)
     w = r.worst
     if args.json:
         def finite(d):  # unbounded margins as null, the convention of `lfjc margins --json`
             return {k: (None if isinstance(v, float) and math.isinf(v) else v) for k, v in d.items()}
         print(json.dumps({
-            "controller": r.controller, "out": str(out), "status": r.status, "success": r.success,
-            "iterations": r.iterations, "wall_s": r.wall_s, "cost0": r.cost0, "cost": r.cost,
-            "factors": dict(zip(r.names, r.factors.tolist())),
+            "controller": r.controller, "out": str(out), "written": written, "status": r.status,
+            "success": r.success, "iterations": r.iterations, "wall_s": r.wall_s, "cost0": r.cost0, "cost": r.cost,
+            "factors": dict(zip(r.names, r.factors.tolist())), "margin_check": chk.to_json(),
             "tuned": {k: [a, b] for k, a, b in zip(r.keys, r.values0.tolist(), r.values.tolist())},
             "metrics0": r.metrics0, "metrics": r.metrics, "worst0": finite(r.worst0), "worst": finite(w),
             "grid_min_abs_1_plus_L": r.min_mod1, "grid_min_abs_2_plus_L": r.min_mod2, "backoff": r.backoff,
             "samples": r.n_samples, "rejected_trial_points": r.rejected, "evaluations": r.evaluations,
             "settings": r.settings}, sort_keys=True, default=lambda v: None))
-        return 0
+        return _tune_verdict(chk, out, written)
     fmt = lambda v: "n/a" if v is None else f"{v:.3g}"  # noqa: E731
     print(f"{r.controller}: IPOPT {r.status} after {r.iterations} iterations, {r.wall_s:.1f} s; cost "
-          f"{r.cost0:.6g} -> {r.cost:.6g} over {r.n_samples} samples; back-off {r.backoff:.3g}; wrote {out}")
+          f"{r.cost0:.6g} -> {r.cost:.6g} over {r.n_samples} samples; back-off {r.backoff:.3g}; "
+          f"{f'wrote {out}' if written else 'not written'}")
     for k, a, b in zip(r.keys, r.values0, r.values):
         print(f"  {k:<24} {a:>12.6g} -> {b:<12.6g}")
     print(f"  worst of {r.n_samples} samples, rig loop with 1 sample of delay: DM {fmt(w['delay_margin_samples'])} "
           f"samples, GM up {fmt(w['gain_margin_up_db'])} dB, GM down {fmt(w['gain_margin_down_db'])} dB, "
           f"modulus margin {w['modulus_margin']:.4f}, spectral radius {w['spectral_radius']:.5f}; "
           f"targets {'met' if w['met'] else 'NOT met'}")
-    return 0
+    _tune_print_check(args, chk)
+    return _tune_verdict(chk, out, written)
 
 
 def cmd_compare(args) -> int:
@@ -1554,7 +1614,12 @@ def build_parser() -> argparse.ArgumentParser:
                     help="deprecated spelling of --sensor")
     sn.set_defaults(func=cmd_sensitivity)
 
-    tu = sub.add_parser("tune", help="tune a controller's gains with IPOPT through the closed loop")
+    tu = sub.add_parser("tune", help="tune a controller's gains with IPOPT through the closed loop",
+                        description="Every mode checks its result with the margins of the loop as it runs (rig "
+                                    "sensing, one sample of delay, the config's rate) on the nominal and "
+                                    "--robust N (default 8) sampled plants, prints them, and writes the config "
+                                    "only if every target is met (or with --allow-unsafe).")
+    tu.__class__ = _TuneParser  # records the arguments as typed (the header of the written config)
     tu.add_argument("--controller", choices=CONTROLLERS, required=True)
     tu.add_argument("--reference", dest="scenario", choices=("square", "sine", "both"), default="both",
                     help="reference(s) of the cost (default both)")
@@ -1562,8 +1627,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="with --sensor twin: plant scenario TOML for the differentiable twin; with "
                          "--margin-constraints: repeatable, the scenarios the samples run in turn")
     tu.add_argument("--robust", type=int, default=0, metavar="N",
-                    help="mean cost over N plants from the +/-20%% box on K_s, m_jc, B_eq, B_eqjc")
-    tu.add_argument("--seed", type=_seed, default=0, help="seed of the --robust plants (default 0)")
+                    help="mean cost over N plants from the +/-20%% box on K_s, m_jc, B_eq, B_eqjc; the margin "
+                         "check uses the nominal and these N plants (8 when N is 0)")
+    tu.add_argument("--seed", type=_seed, default=0,
+                    help="seed of the --robust plants and the margin check's plants (default 0)")
     tu.add_argument("--weight-xc", type=_nonneg_float("--weight-xc"), default=1.0,
                     help="cost weight of ITAE x_c against ITAE x_jc (default 1)")
     tu.add_argument("--bound-factor", type=_positive_float("--bound-factor"), default=10.0,
@@ -1576,7 +1643,10 @@ def build_parser() -> argparse.ArgumentParser:
     tu.add_argument("--config", help="TOML config to start from (default configs/lfjc_default.toml)")
     tu.add_argument("--save-config", metavar="FILE", help="tuned TOML config to write")
     tu.add_argument("--out", dest="save_config", metavar="FILE", action=_Deprecated, new="--save-config",
-                    help="deprecated spelling of --save-config")
+                    help=argparse.SUPPRESS)  # deprecated spelling of --save-config
+    tu.add_argument("--allow-unsafe", action="store_true",
+                    help="write the config even if the margin check misses a target (a warning line, the "
+                         "margins in its header)")
     tu.add_argument("--quiet", action="store_true", help="no progress line per iteration on stderr")
     tu.add_argument("--json", action="store_true", help="print the result as one JSON object")
     tu.add_argument("--verbose", action="store_true", help="show IPOPT's iteration log")
@@ -1584,9 +1654,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="loop simulated in the cost: ideal sensor (default), or the twin's sensing, "
                          "delay and friction with quantization as noise (nominal plant)")
     tu.add_argument("--path", dest="path", choices=("ideal", "twin"), action=_Deprecated, new="--sensor",
-                    help="deprecated spelling of --sensor")
+                    help=argparse.SUPPRESS)  # deprecated spelling of --sensor
     tu.add_argument("--plant-scenario", metavar="FILE", action=_Deprecated, new="--scenario FILE",
-                    help="deprecated spelling of --scenario FILE")
+                    help=argparse.SUPPRESS)  # deprecated spelling of --scenario FILE
     tu.add_argument("--twin", help="with --sensor twin: [twin] overlay TOML (default configs/twin_rig.toml; "
                                    "its mismatch factors are not used), or 'none'")
     tu.add_argument("--margins", action="store_true",

@@ -264,8 +264,9 @@ def test_differentiable_twin_takes_a_scenario(cfg, lqr):
 def test_tuner_takes_a_plant_scenario(tmp_path, capsys):
     out = tmp_path / "tuned.toml"
     f = str(SCENARIO_DIR / "delay_half.toml")
+    # (one iteration from the shipped LQR already misses the rig-loop modulus margin on a sampled plant)
     assert main(["tune", "--controller", "lqr", "--scenario", "square", "--path", "twin", "--plant-scenario", f,
-                 "--max-iter", "1", "--duration", "0.2", "--out", str(out), "--json"]) == 0
+                 "--max-iter", "1", "--duration", "0.2", "--out", str(out), "--json", "--allow-unsafe"]) == 0
     r = json.loads(capsys.readouterr().out)
     assert r["settings"]["plant_scenario"]["name"] == "delay_half" and out.exists()
     for extra in ([], ["--path", "twin", "--twin", "none"]):

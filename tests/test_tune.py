@@ -25,10 +25,12 @@ def _one_line_error(capsys, argv):
 
 def test_tune_lqr_improves_cost_and_writes_loadable_config(tmp_path, capsys):
     out = tmp_path / "tuned.toml"
+    # tuned on the ideal sensor, the LQR misses the rig-loop margin targets: --allow-unsafe writes it
     rc = main(["tune", "--controller", "lqr", "--scenario", "sine", "--duration", SHORT,
-               "--max-iter", "30", "--out", str(out), "--json"])
+               "--max-iter", "30", "--out", str(out), "--json", "--allow-unsafe"])
     assert rc == 0, capsys.readouterr().err
     r = json.loads(capsys.readouterr().out)
+    assert r["written"] and not r["margin_check"]["met"], r["margin_check"]
     assert r["cost"] < r["cost0"], r
     assert r["rho"] <= r["rho_max"]
     assert r["metrics"]["sine"]["peak_u"] <= 10.0 + 1e-12
@@ -177,13 +179,17 @@ def test_tune_margins_cli_writes_the_scaled_config(tmp_path, capsys):
 
 def test_tune_prints_a_progress_line_per_iteration(tmp_path, capsys):
     """New spellings (--reference, --save-config); one stderr line per IPOPT iteration,
-    none with --quiet; the same tuned config either way."""
+    none with --quiet; the same tuned config either way. (The result misses the rig-loop
+    margin targets: written with --allow-unsafe, one warning line after the progress.)"""
     out, quiet = tmp_path / "a.toml", tmp_path / "b.toml"
-    base = ["tune", "--controller", "lqr", "--reference", "sine", "--duration", SHORT, "--max-iter", "4", "--json"]
+    base = ["tune", "--controller", "lqr", "--reference", "sine", "--duration", SHORT, "--max-iter", "4", "--json",
+            "--allow-unsafe"]
     assert main(base + ["--save-config", str(out)]) == 0
     cap = capsys.readouterr()
     r = json.loads(cap.out)
     lines = cap.err.splitlines()
+    assert lines[-1].startswith("lfjc: warning: lqr: the tuned gains miss the margin targets"), lines[-1]
+    lines = lines[:-1]
     assert lines and all(ln.startswith("lfjc tune: iteration ") for ln in lines), cap.err
     # IPOPT calls back once per iteration, iteration 0 (the start) included
     assert len(lines) == r["iterations"] + 1, (len(lines), r["iterations"])
@@ -192,5 +198,7 @@ def test_tune_prints_a_progress_line_per_iteration(tmp_path, capsys):
     assert best == pytest.approx(r["cost"], rel=1e-5)  # printed with 6 digits
     assert main(base + ["--save-config", str(quiet), "--quiet"]) == 0
     cap = capsys.readouterr()
-    assert cap.err == ""
-    assert out.read_text() == quiet.read_text()
+    assert len(cap.err.splitlines()) == 1 and cap.err.startswith("lfjc: warning: ")
+    # the same config; the header records each command as typed
+    body = lambda f: f.read_text().split("\n", 1)[1].replace(str(quiet), str(out))  # noqa: E731
+    assert body(out) == body(quiet)

@@ -68,7 +68,7 @@ from lfjc.studies.margins import (TARGET_MODULUS_MARGIN, ControllerModel, _serie
                                   delayed_plant_matrices, frequency_response, plant_sensor_series, sensor_matrices)
 from lfjc.model import PARAM_NAMES, param_vector
 from lfjc.studies.tune import (ACCEPTABLE_OBJ_CHANGE, ACCEPTABLE_TOL, BestIterate, TuneError, _GuardedObjective,
-                               _mix, lqr_gain_expr, sample_plants, worst_margins)
+                               _mix, comment_safe, lqr_gain_expr, sample_plants, worst_margins)
 
 CONTROLLERS = ("lqr", "gdi", "agdi")
 MARGIN_SENSOR = "rig"
@@ -272,11 +272,13 @@ class RobustResult:
 def robust_tune(cfg, controller: str, n: int = 8, seed: int = 0, scenarios=(), reference: str = "both",
                 w_xc: float = 1.0, max_iter: int = 40, max_wall_s: float = 110.0, duration: float | None = None,
                 modulus: float = TARGET_MODULUS_MARGIN, box: float = DEFAULT_BOX, backend: str | None = None,
-                n_freq: int = N_FREQ, progress=None, verbose: bool = False) -> RobustResult:
+                n_freq: int = N_FREQ, progress=None, verbose: bool = False,
+                command: str | None = None) -> RobustResult:
     """Tune ``controller`` from ``cfg`` (the start) over the nominal plant and ``n`` sampled
     plants (combined with ``scenarios``, :class:`lfjc.sim.scenario.Scenario`), with the margin
     constraints of the module docstring; IPOPT with at most ``max_iter`` iterations and
-    ``max_wall_s`` seconds. Returns the result with its config (``config_text``)."""
+    ``max_wall_s`` seconds. Returns the result with its config (``config_text``), whose header
+    records ``command`` (default: the equivalent ``lfjc tune`` command)."""
     if controller not in CONTROLLERS:
         raise TuneError(f"the robust tuner takes --controller {', '.join(CONTROLLERS)}, got {controller!r}")
     if reference not in ("square", "sine", "both"):
@@ -441,19 +443,21 @@ def robust_tune(cfg, controller: str, n: int = 8, seed: int = 0, scenarios=(), r
                   "margin_loop": {"sensor": MARGIN_SENSOR, "delay": MARGIN_DELAY}, "nlp_wall_s": nlp_s,
                   "backend": sims[0][0].backend},
         config=tuned, evaluations={"cost": objective.n_eval, "gradient": objective.n_grad})
-    res.config_text = _header(res) + tuned.to_toml()
+    res.config_text = _header(res, command) + tuned.to_toml()
     return res
 
 
-def _header(r: RobustResult) -> str:
+def _header(r: RobustResult, command: str | None = None) -> str:
     s = r.settings
     scen = "".join(f" --scenario {f}" for f in s["scenario_files"])
     w = r.worst
     fmt = lambda v: "n/a" if v is None else ("inf" if v == math.inf else f"{v:.4g}")  # noqa: E731
+    if command is None:  # called from Python: the equivalent command
+        command = (f"lfjc tune --controller {r.controller} --margin-constraints --robust {s['robust']} "
+                   f"--seed {s['seed']}{scen} --reference {s['reference']} --max-iter {s['max_iter']} "
+                   f"--max-wall {s['max_wall_s']:g} --duration {s['duration_s']:g}")
     lines = [
-        f"# Tuned by `lfjc tune --controller {r.controller} --margin-constraints --robust {s['robust']} "
-        f"--seed {s['seed']}{scen} --reference {s['reference']} --max-iter {s['max_iter']} "
-        f"--max-wall {s['max_wall_s']:g} --duration {s['duration_s']:g}` (docs/tuning.md, section 9)",
+        f"# Tuned by `{comment_safe(command)}` (docs/tuning.md, section 9)",
         f"# cost J = sum_r log(mean over {r.n_samples} samples of ITAE_xjc + {s['w_xc']:g} ITAE_xc):"
         f" {r.cost0:.6g} -> {r.cost:.6g}; IPOPT: {r.status}, {r.iterations} iterations; back-off {r.backoff:.3g}",
         "# factors: " + ", ".join(f"{n} {v:.6g}" for n, v in zip(r.names, r.factors)),
