@@ -111,10 +111,90 @@ def test_stop_command_ends_the_run_at_the_zero_volt_code(build):
         finally:
             emu.cleanup()
     e = res.end
+    assert res.stops_sent == 1                                  # acknowledged at the first try
     assert board.CAUSES[e["cause"]][0] == "sigint" and e["exit_code"] == 130
     assert 300 <= e["stop_step"] < 5000 and e["steps"] == len(res.rows) == e["stop_step"]
     assert e["last_code"] == ZERO and e["last_voltage"] == 0.0 and e["missed"] == 0
     assert _last_write(record) == (ZERO, board.CART_OUT_FINAL)
+
+
+_KILLED_HOST = """
+import sys
+from lfjc.hardware import board
+def on_row(n):
+    if n == 600:   # past 250 rows: the board saw the host's heartbeats
+        print("running", flush=True)
+board.run_serial(sys.argv[1], "lqr", "sine", 0.5, 0.02, 1000000, on_row=on_row)
+print("returned", flush=True)
+"""
+
+
+@pytest.mark.arm
+@pytest.mark.slow
+def test_a_killed_host_ends_the_run_at_the_zero_volt_code_within_the_host_timeout(build):
+    """The host (run_serial in its own process, heartbeat and all) is SIGKILLed mid-run. A
+    second session on the same serial socket, sending nothing, sees the rest of the run and
+    its end frame; its status query then reports the stop: watchdog_expired, host silent,
+    exactly host_timeout_ms after the last byte of the dead host, output at the 0 V code."""
+    import signal
+    import sys
+    with _emulation(build) as emu:
+        try:
+            host = subprocess.Popen([sys.executable, "-c", _KILLED_HOST, emu.port], stdout=subprocess.PIPE)
+            try:
+                assert host.stdout.readline() == b"running\n"
+                assert host.poll() is None
+            finally:
+                host.send_signal(signal.SIGKILL)
+                host.wait()
+                host.stdout.close()
+            with board.Link(emu.port) as link:
+                f = link.frame(30.0)
+                while f is not None and f[0] != "E":
+                    f = link.frame(30.0)
+                assert f is not None, "no end frame after the host died"
+                e = board.end_frame(f[1])
+                st = link.status()
+                h = link.hello()
+            record = emu.stop()
+        finally:
+            emu.cleanup()
+    assert board.CAUSES[e["cause"]][0] == "watchdog_expired" and e["detail"] == 4 and e["exit_code"] == 18
+    assert (st["state"], st["code"], st["end"]) == ("idle", ZERO, e)
+    assert h.host_timeout_ms == st["host_timeout_ms"] == 250
+    # the dead host's heartbeats carried the run well past the first timeout, then 250 samples
+    # (250 ms at 1 kHz) without a byte ended it
+    assert st["last_rx_step"] > 250 and e["stop_step"] - st["last_rx_step"] == 250 and e["stop_step"] >= 600
+    assert e["last_code"] == ZERO and e["last_voltage"] == 0.0 and e["steps"] == e["stop_step"]
+    assert _last_write(record) == (ZERO, board.CART_OUT_FINAL)
+
+
+@pytest.mark.arm
+@pytest.mark.slow
+def test_the_braking_zone_stops_the_run_where_the_host_harness_with_the_rig_defaults_does(build, host_single,
+                                                                                          tmp_path):
+    """The board's supervisor has the rig checks on (braking zone, RMS limit: the shipped
+    [rig] defaults). A 0.25 m step drives LQR at +10 V towards the 0.3 m limit; the braking
+    zone stops it, at 0 V, where the host harness run with a --rig profile of the same
+    values stops (same plant, same law in single precision)."""
+    with _emulation(build) as emu:
+        try:
+            res = board.run_serial(emu.port, "lqr", "square", 0.2, 0.25, 3000)
+            record = emu.stop()
+        finally:
+            emu.cleanup()
+    e = res.end
+    assert board.CAUSES[e["cause"]][0] == "braking_zone" and e["exit_code"] == 22
+    assert e["last_code"] == ZERO and _last_write(record) == (ZERO, board.CART_OUT_FINAL)
+    assert max(abs(vals[1]) for _, vals in res.rows) < 0.2          # far inside the 0.3 m limit
+    rig = tmp_path / "rig.txt"
+    rig.write_text("braking_zone=1\nbraking_margin=1.5\nrms_limit=6.0\nrms_window=10.0\n")
+    p = subprocess.run([str(host_single), "--daq", "sim", "--fast", "--controller", "lqr", "--reference", "square",
+                        "--frequency", "0.2", "--amplitude", "0.25", "--duration", "3", "--rig", str(rig),
+                        "--log", str(tmp_path / "h.csv")], capture_output=True, text=True)
+    side = json.loads((tmp_path / "h.csv.json").read_text())
+    assert p.returncode == 22 and side["exit_reason"] == "braking_zone"
+    assert abs(e["stop_step"] - side["stop_step"]) <= 2, (e["stop_step"], side["stop_step"])
 
 
 @pytest.mark.slow
@@ -202,6 +282,18 @@ def test_commands_with_bad_values_are_refused(build):
                     with pytest.raises(board.BoardError, match="refused"):
                         link.command(bad)
                 link.command("ref sine 0.5 0.01")
+                # the braking zone needs room at rest: a reference beyond the limit is refused
+                assert h.braking_margin == 1.5 and (h.rms_limit_v, h.rms_window_s) == (6.0, 10.0)
+                link.command("ctrl lqr")
+                link.command("ref square 0.2 0.31")
+                with pytest.raises(board.BoardError, match="position limit"):
+                    link.command("start 10")
+                for bad in ("host_timeout 5", "host_timeout 2.5", "host_timeout 1e6"):
+                    with pytest.raises(board.BoardError, match="refused"):
+                        link.command(bad)
+                link.command("host_timeout 100")
+                assert link.hello().host_timeout_ms == link.status()["host_timeout_ms"] == 100
+                assert link.status()["state"] == "idle"
         finally:
             emu.cleanup()
 

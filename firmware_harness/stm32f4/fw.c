@@ -17,8 +17,9 @@
  *   reference of the next sample.
  * At k = 0 the filter starts with lfjc_vfilter_init(pos_0) and the controller with
  * lfjc_<ctrl>_init(y_0, r_0) with zero velocities, as in src/loop.c. Every stop (run
- * complete, a supervisor cause, the stop command, a late cart frame in emulation) is taken
- * in the interrupt and writes the 0 V code there; the main loop then sends the end frame.
+ * complete, a supervisor cause, the stop command, a silent host, a late cart frame in
+ * emulation) is taken in the interrupt and writes the 0 V code there; the main loop then
+ * sends the end frame.
  *
  * "Missed" interrupt: a timer interrupt of an active run at which the previous sample's
  * exchange was not complete: the cart's frame for this sample had not arrived (emulation;
@@ -53,8 +54,43 @@ typedef char row_fits[(ROW_BYTES <= LINK_MAX_PAYLOAD) ? 1 : -1];
 /* The hello frame's law list ("agdi,gdi,lqi,lqr", NUL-padded) has room for every law. */
 typedef char names_fit[(sizeof CTRL_NAMES_COMMA - 1u <= sizeof(((struct link_hello *)0)->controllers)) ? 1 : -1];
 
-#define PRIO_TIM3 1u     /* the loop preempts everything but faults */
-#define PRIO_USART2 3u
+/* The host link's receive interrupt preempts the loop: at 2 Mbaud a byte arrives every 5 us
+ * and USART2 holds one (the next one overruns it), while the control interrupt takes up to
+ * about 90 us. Its handler only moves the byte into the ring (a few dozen cycles a byte), so the
+ * loop's jitter it adds is bounded by what the host sends: commands and a heartbeat. */
+#define PRIO_USART2 0u
+#define PRIO_TIM3 1u     /* the loop preempts everything else but faults */
+
+/* A run ends (watchdog_expired, LINK_DETAIL_HOST_SILENT) when no byte has come from the
+ * host for this long: a host that died or hung does not leave the law running. The host
+ * sends an empty line every 50 ms at most during a run; 'host_timeout MS' sets it. */
+#ifndef LFJC_HOST_TIMEOUT_MS
+#define LFJC_HOST_TIMEOUT_MS 250u
+#endif
+#define HOST_TIMEOUT_MIN_MS 20u
+#define HOST_TIMEOUT_MAX_MS 10000u
+typedef char host_timeout_in_range[
+    (LFJC_HOST_TIMEOUT_MS >= HOST_TIMEOUT_MIN_MS && LFJC_HOST_TIMEOUT_MS <= HOST_TIMEOUT_MAX_MS) ? 1 : -1];
+
+/* The rig checks of the shared supervisor (src/supervisor.c sup_extras), on in every run: the
+ * host harness turns them on from a --rig profile, whose values come from the config's
+ * [rig] section; the board has no profile file, so they are build constants with the
+ * shipped [rig] defaults (configs/lfjc_default.toml), -D to change them (0 turns the RMS
+ * limit or the braking zone off). The hello frame reports them. No E-stop input is wired. */
+#ifndef LFJC_SUP_BRAKING_ZONE
+#define LFJC_SUP_BRAKING_ZONE 1
+#endif
+#ifndef LFJC_SUP_BRAKING_MARGIN
+#define LFJC_SUP_BRAKING_MARGIN 1.5
+#endif
+#ifndef LFJC_SUP_RMS_LIMIT_V
+#define LFJC_SUP_RMS_LIMIT_V 6.0
+#endif
+#ifndef LFJC_SUP_RMS_WINDOW_S
+#define LFJC_SUP_RMS_WINDOW_S 10.0
+#endif
+static const sup_extras rig_checks = {LFJC_SUP_BRAKING_ZONE, LFJC_SUP_BRAKING_MARGIN, LFJC_SUP_RMS_LIMIT_V,
+                                      LFJC_SUP_RMS_WINDOW_S, NULL, NULL};
 
 /* ---- runtime gains (build option LFJC_RUNTIME_GAINS) ---------------------------------- */
 #ifdef LFJC_RUNTIME_GAINS
@@ -106,12 +142,13 @@ static int tx_frame(uint8_t type, const void *payload, uint32_t len)
     return 0;
 }
 
+/* Holds the timer interrupt off (BASEPRI at its priority) while the main loop writes what
+ * the interrupt also writes; the host link's receive interrupt, above it, keeps running, so
+ * no byte is lost to an overrun while a frame is built. */
 static void mask_loop(int on)
 {
-    if (on)
-        __asm__ volatile("cpsid i" ::: "memory");
-    else
-        __asm__ volatile("cpsie i" ::: "memory");
+    const uint32_t basepri = on ? (uint32_t)(PRIO_TIM3 << 4) : 0u;
+    __asm__ volatile("msr basepri, %0" ::"r"(basepri) : "memory");
 }
 
 static void tx_frame_main(uint8_t type, const void *payload, uint32_t len)
@@ -135,15 +172,17 @@ static void tx_drain(void)
 }
 
 /* ---- receive ring (command bytes), filled by the USART2 interrupt --------------------- */
-#define RX_SIZE 256u
+#define RX_SIZE 512u
 static uint8_t rx_ring[RX_SIZE];
 static volatile uint32_t rx_head, rx_tail;
+static volatile uint32_t rx_bytes;      /* every byte received (the host's liveness) */
 
 void usart2_irq(void)
 {
     while (USART_SR(USART2_BASE) & (USART_SR_RXNE | USART_SR_ORE)) {
         uint8_t b = (uint8_t)USART_DR(USART2_BASE);   /* also clears ORE */
         uint32_t next = (rx_head + 1u) & (RX_SIZE - 1u);
+        rx_bytes++;
         if (next != rx_tail) {
             rx_ring[rx_head] = b;
             rx_head = next;
@@ -166,7 +205,15 @@ static struct {
     lfjc_real z[LFJC_VFILTER_NZ];
     lfjc_ref r_next;
     struct link_end end;
+    uint32_t rx_seen;           /* rx_bytes at the last sample that saw a new byte */
+    long quiet;                 /* samples since then */
+    long last_rx_step;          /* that sample */
+    uint32_t runs_ended;
 } run;
+
+static uint32_t host_timeout_ms = LFJC_HOST_TIMEOUT_MS;
+static struct link_end last_end;        /* the end frame of the last run that ended */
+static volatile int32_t out_code;       /* the output code written last */
 
 static uint32_t cpu_hz;
 static volatile uint32_t heartbeat;     /* main loop progress, checked by the interrupt */
@@ -178,12 +225,14 @@ static void end_run(fw_cause cause, long stop_step, uint32_t detail)
      * cannot fail, the cart frame is written twice only in this one place). */
     io_write_code(IO_ZERO_CODE, 1);
     io_amp_enable(0);
+    out_code = IO_ZERO_CODE;
     run.end.last_code = IO_ZERO_CODE;
     run.end.last_voltage = 0.0f;
     run.end.cause = (uint32_t)cause;
     run.end.exit_code = fw_cause_exit_code(cause);
     run.end.stop_step = (int32_t)stop_step;
     run.end.detail = detail;
+    run.runs_ended++;
     run.state = RUN_ENDED;
 }
 
@@ -275,6 +324,14 @@ static void sample(uint32_t t_entry)
         end_run(FW_SIGINT, k, LINK_DETAIL_NONE);
         return;
     }
+    if (rx_bytes != run.rx_seen) {
+        run.rx_seen = rx_bytes;
+        run.quiet = 0;
+        run.last_rx_step = k;
+    } else if (++run.quiet * 1000L >= (long)host_timeout_ms * (long)(LFJC_SAMPLE_RATE + 0.5f)) {
+        end_run(FW_WATCHDOG_EXPIRED, k, LINK_DETAIL_HOST_SILENT);   /* the host is gone */
+        return;
+    }
     detail = (uint32_t)io_read_encoders(counts, &nan_tap);
     if (detail != 0) {
         if (detail == LINK_DETAIL_CART_LATE)
@@ -323,6 +380,7 @@ static void sample(uint32_t t_entry)
         const int32_t code = io_volts_to_code(u);
         const uint32_t t_out = io_stamp();
         io_write_code(code, 0);
+        out_code = code;
         run.end.last_code = code;
         run.end.last_voltage = (float)io_code_to_volts(code);
         if (t_out - t_entry > run.end.worst_output)
@@ -423,7 +481,28 @@ static void send_hello(void)
     h.ref_offset = LFJC_REF_OFFSET;
     hello_controllers(h.controllers, sizeof h.controllers);
     memcpy(h.config_sha256, LFJC_CONFIG_SHA256, sizeof h.config_sha256);
+    h.host_timeout_ms = host_timeout_ms;
+    h.braking_margin = rig_checks.braking_zone ? (float)rig_checks.braking_margin : 0.0f;
+    h.rms_limit_v = (float)rig_checks.rms_limit_v;
+    h.rms_window_s = (float)rig_checks.rms_window_s;
     tx_frame_main(LINK_HELLO, &h, sizeof h);
+}
+
+static void send_status(void)
+{
+    static struct link_status st;
+    mask_loop(1);   /* one consistent picture of the run */
+    st.state = run.state == RUN_ACTIVE ? LINK_STATE_ACTIVE
+             : run.state == RUN_ARMED  ? LINK_STATE_ARMED
+             : run.state == RUN_ENDED  ? LINK_STATE_ENDED
+                                       : LINK_STATE_IDLE;
+    st.code = out_code;
+    st.host_timeout_ms = host_timeout_ms;
+    st.runs_ended = run.runs_ended;
+    st.last_rx_step = (int32_t)run.last_rx_step;
+    st.end = run.state == RUN_ENDED ? run.end : last_end;
+    (void)tx_frame(LINK_STATUS, &st, sizeof st);
+    mask_loop(0);
 }
 
 static int timer_ok;
@@ -438,6 +517,18 @@ static void command(char *line)
         return;
     if (strcmp(tok[0], "hello") == 0 && n == 1) {
         send_hello();
+    } else if (strcmp(tok[0], "status") == 0 && n == 1) {
+        send_status();
+    } else if (strcmp(tok[0], "host_timeout") == 0 && n == 2) {
+        if (run.state != RUN_IDLE)
+            tx_text(LINK_ERR, "host_timeout: a run is active");
+        else if (parse_number(tok[1], &a) != 0 || a != floor(a) || a < (double)HOST_TIMEOUT_MIN_MS ||
+                 a > (double)HOST_TIMEOUT_MAX_MS)
+            tx_text(LINK_ERR, "host_timeout: milliseconds must be an integer in 20..10000");
+        else {
+            host_timeout_ms = (uint32_t)a;
+            tx_text(LINK_OK, "host_timeout");
+        }
     } else if (strcmp(tok[0], "ctrl") == 0 && n == 2) {
         const ctrl_adapter *c = ctrl_lookup(tok[1]);
         if (run.state != RUN_IDLE)
@@ -491,6 +582,9 @@ static void command(char *line)
             tx_text(LINK_ERR, "start: no controller chosen (ctrl NAME first)");
         else if (parse_number(tok[1], &a) != 0 || a < 2.0 || a > 2147483647.0 || a != floor(a))
             tx_text(LINK_ERR, "start: the sample count must be an integer >= 2");
+        else if (rig_checks.braking_zone &&
+                 !sup_reference_fits(run.ref.offset_m, run.ref.amplitude_m, LFJC_POSITION_LIMIT))
+            tx_text(LINK_ERR, "start: the reference reaches the position limit (no room for the braking zone)");
         else {
             memset(&run.end, 0, sizeof run.end);
             io_reset_stats();
@@ -499,6 +593,9 @@ static void command(char *line)
             run.n_steps = (long)a;
             run.k = 0;
             run.stop_request = 0;
+            run.rx_seen = rx_bytes;
+            run.quiet = 0;
+            run.last_rx_step = -1;      /* the start command came before sample 0 */
             sup_init(&run.sup, LFJC_T_S);
             run.r_next = ref_sample(&run.ref, 0);
             tx_text(LINK_OK, "start");
@@ -591,6 +688,10 @@ int main(void)
 {
     uint32_t brr;
     cpu_hz = io_init();
+    out_code = IO_ZERO_CODE;
+    sup_configure(&rig_checks);
+    if (rig_checks.braking_zone)
+        (void)sup_coast_m_per_mps();   /* the plant's coasting distance: computed once, before the watchdog */
     run.ctrl = NULL;   /* no default law: 'start' waits for an accepted 'ctrl' */
     run.ref.shape = REF_SQUARE;
     run.ref_name = "square";
@@ -629,13 +730,16 @@ int main(void)
         if (run.state == RUN_ENDED) {
             run.end.worst_wait = io_worst_wait();
             tx_frame_main(LINK_END, &run.end, sizeof run.end);
+            last_end = run.end;
             run.state = RUN_IDLE;
         }
         tx_drain();
-        mask_loop(1);
+        /* PRIMASK, not BASEPRI: an interrupt that arrives between the test and the wfi
+         * still wakes it (then runs once PRIMASK is cleared). */
+        __asm__ volatile("cpsid i" ::: "memory");
         if (io_can_sleep() && tx_tail == tx_head && rx_tail == rx_head && run.state != RUN_ENDED &&
             run.state != RUN_ARMED)
             __asm__ volatile("wfi");
-        mask_loop(0);
+        __asm__ volatile("cpsie i" ::: "memory");
     }
 }

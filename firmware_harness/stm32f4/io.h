@@ -50,6 +50,9 @@ int io_can_sleep(void);
 uint32_t io_worst_wait(void);
 void io_reset_stats(void);
 
+/* Board: clear the debugger's watchdog freeze bits (DBGMCU_APB1_FZ); emulation: nothing. */
+void io_debug_unfreeze_watchdogs(void);
+
 /* Independent watchdog. */
 void io_watchdog_start(void);
 void io_watchdog_reload(void);

@@ -15,6 +15,7 @@
 #include <stddef.h>
 
 #include "io.h"
+#include "io_code.h"
 #include "link.h"
 #include "stm32f4_regs.h"
 
@@ -33,6 +34,10 @@ const double IO_VOLTS_PER_CODE = 10.0 / (double)PWM_PERIOD;  /* duty 1 = the bri
 const int32_t IO_ZERO_CODE = 2048;
 const double IO_VOLTS_PER_CODE = 20.0 / 4096.0;
 #endif
+/* The output's full scale, +-10 V: the bipolar stage (DAC) or the bridge supply (PWM). A
+ * command beyond it is not a command the supervisor lets through (it clamps to
+ * LFJC_VOLTAGE_LIMIT, at most the config's output range): it gives 0 V. */
+#define IO_RANGE_V 10.0
 
 static uint32_t core_hz;
 
@@ -91,8 +96,18 @@ static void encoder_init(uint32_t tim)
     TIM_CR1(tim) = TIM_CR1_CEN;
 }
 
+/* OpenOCD's target/stm32f4x.cfg sets DBG_IWDG_STOP and DBG_WWDG_STOP of DBGMCU_APB1_FZ
+ * whenever it examines the target (attach, reset), and the register is reset by power-on
+ * only: a core halted by the debugger would then freeze the watchdog with the output
+ * holding its last code. Cleared at start and at each run's open: a halt resets the board. */
+void io_debug_unfreeze_watchdogs(void)
+{
+    DBGMCU_APB1_FZ &= ~(DBGMCU_APB1_FZ_DBG_IWDG_STOP | DBGMCU_APB1_FZ_DBG_WWDG_STOP);
+}
+
 uint32_t io_init(void)
 {
+    io_debug_unfreeze_watchdogs();
     core_hz = clock_init();
     RCC_AHB1ENR |= RCC_AHB1ENR_GPIOAEN | RCC_AHB1ENR_GPIOBEN;
     RCC_APB1ENR |= RCC_APB1ENR_TIM2EN | RCC_APB1ENR_TIM3EN | RCC_APB1ENR_TIM4EN | RCC_APB1ENR_TIM5EN |
@@ -115,8 +130,12 @@ uint32_t io_init(void)
     TIM_CR1(TIM4_BASE) = TIM_CR1_ARPE | TIM_CR1_CEN;
 #else
     pin_mode(GPIOA_BASE, 4u, GPIO_MODE_ANALOG, 0u);         /* DAC_OUT1 */
+    /* The 0 V code first: with no trigger (TEN1 = 0) DHR goes to DOR one APB1 cycle after
+     * the write, so the channel, once enabled, drives 0 V from its first cycle (DOR resets
+     * to 0, the -10 V code). */
+    DAC_DHR12R1 = (uint32_t)IO_ZERO_CODE;
+    (void)DAC_DHR12R1;                                      /* the write done before the enable */
     DAC_CR = DAC_CR_EN1;                                    /* output buffer on, no trigger */
-    DAC_DHR12R1 = (uint32_t)IO_ZERO_CODE;                   /* to the output one APB cycle later */
 #endif
 
     pin_mode(GPIOA_BASE, 15u, GPIO_MODE_AF, 1u);            /* TIM2_CH1: cart A */
@@ -156,25 +175,21 @@ int io_loop_timer_setup(uint32_t rate_hz)
 uint32_t io_stamp(void) { return DWT_CYCCNT; }
 uint32_t io_stamp_hz(void) { return core_hz; }
 
+/* io_code.h: saturated within +-IO_RANGE_V; NaN, +-inf and anything beyond it: 0 V. */
 int32_t io_volts_to_code(double volts)
 {
-    double c = volts / IO_VOLTS_PER_CODE;
 #ifdef LFJC_OUTPUT_PWM
-    const double top = (double)PWM_PERIOD, bottom = -(double)PWM_PERIOD;
+    return io_code_of(volts, IO_VOLTS_PER_CODE, -(double)PWM_PERIOD, (double)PWM_PERIOD, IO_RANGE_V, IO_ZERO_CODE);
 #else
-    const double top = 2047.0, bottom = -2048.0;
+    return io_code_of(volts, IO_VOLTS_PER_CODE, -2048.0, 2047.0, IO_RANGE_V, IO_ZERO_CODE);
 #endif
-    if (!(c > bottom))
-        c = bottom;
-    if (c > top)
-        c = top;
-    return IO_ZERO_CODE + (int32_t)(c >= 0.0 ? c + 0.5 : c - 0.5);
 }
 
 double io_code_to_volts(int32_t code) { return (double)(code - IO_ZERO_CODE) * IO_VOLTS_PER_CODE; }
 
 int io_run_open(void)
 {
+    io_debug_unfreeze_watchdogs();   /* a debugger attached since reset set them again */
     TIM_CNT(TIM2_BASE) = 0;
     TIM_CNT(TIM5_BASE) = 0;
     return 0;

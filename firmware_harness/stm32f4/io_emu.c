@@ -12,6 +12,7 @@
 #include <stddef.h>
 
 #include "io.h"
+#include "io_code.h"
 #include "link.h"
 #include "stm32f4_regs.h"
 
@@ -57,16 +58,10 @@ int io_loop_timer_setup(uint32_t rate_hz)
 uint32_t io_stamp(void) { return TIM_CNT(TIM5_BASE); }
 uint32_t io_stamp_hz(void) { return QEMU_TIMER_HZ; }
 
+/* As the board's DAC image (io_board.c): saturated within +-10 V, anything else 0 V. */
 int32_t io_volts_to_code(double volts)
 {
-    double c = volts / IO_VOLTS_PER_CODE;
-    int32_t code;
-    if (!(c > -2048.0))
-        c = -2048.0;     /* also NaN: never reaches here, the supervisor stops first */
-    if (c > 2047.0)
-        c = 2047.0;
-    code = (int32_t)(c >= 0.0 ? c + 0.5 : c - 0.5);
-    return IO_ZERO_CODE + code;
+    return io_code_of(volts, IO_VOLTS_PER_CODE, -2048.0, 2047.0, 10.0, IO_ZERO_CODE);
 }
 
 double io_code_to_volts(int32_t code) { return (double)(code - IO_ZERO_CODE) * IO_VOLTS_PER_CODE; }
@@ -196,5 +191,6 @@ int io_poll(void)
 
 int io_can_sleep(void) { return !awaiting; }
 
+void io_debug_unfreeze_watchdogs(void) {}
 void io_watchdog_start(void) {}
 void io_watchdog_reload(void) {}

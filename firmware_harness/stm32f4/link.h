@@ -4,7 +4,10 @@
  * Host link (USART2: the ST-LINK virtual COM port on the board, a QEMU chardev in
  * emulation), identical in both builds.
  *
- *   host -> board: text lines ending in '\n' (see README.md "Commands").
+ *   host -> board: text lines ending in '\n' (see README.md "Commands"). Every command is
+ *                  answered, LINK_OK or LINK_ERR. An empty line is the host's heartbeat:
+ *                  no answer; during a run any received byte proves the host alive, and
+ *                  a run with no byte for host_timeout_ms ends (LINK_DETAIL_HOST_SILENT).
  *   board -> host: binary frames  0xA5 0x5A type len_lo len_hi payload[len] f16_lo f16_hi
  *                  where f16 is the Fletcher-16 checksum (mod 255) of type, len and payload.
  *
@@ -23,7 +26,7 @@
 
 #define LINK_SYNC0 0xA5u
 #define LINK_SYNC1 0x5Au
-#define LINK_MAGIC "LFJCSTM1"
+#define LINK_MAGIC "LFJCSTM2"
 #define LINK_MAX_PAYLOAD 256u
 
 /* Frame types (board -> host). */
@@ -33,6 +36,7 @@
 #define LINK_OK    'A'   /* text: a command was accepted */
 #define LINK_ERR   'X'   /* text: a command was refused (nothing changed) */
 #define LINK_FAULT 'F'   /* struct link_fault: a CPU fault; the output is at its 0 V code */
+#define LINK_STATUS 'S'  /* struct link_status: answer to 'status' */
 
 /* Builds and their time stamps. */
 #define LINK_IO_BOARD 1u   /* encoders on TIM2/TIM5, output on the DAC or PWM */
@@ -56,6 +60,10 @@ struct link_hello {
     float ref_offset;         /* LFJC_REF_OFFSET */
     char controllers[24];     /* the laws the image runs ("agdi,gdi,lqi,lqr": src/controller_list.h), NUL-padded */
     char config_sha256[64];   /* LFJC_CONFIG_SHA256, hex */
+    uint32_t host_timeout_ms; /* a run ends after this long without a byte from the host */
+    float braking_margin;     /* the supervisor's braking zone: factor on the coasting distance, 0 = off */
+    float rms_limit_v;        /* the supervisor's RMS voltage limit, 0 = off */
+    float rms_window_s;       /* its time constant */
 };
 
 struct link_row_head {
@@ -83,6 +91,22 @@ struct link_end {
 #define LINK_DETAIL_CART_LATE 1u   /* the cart's frame had not arrived by the next interrupt */
 #define LINK_DETAIL_CART_BAD  2u   /* a cart frame failed its checksum or sequence */
 #define LINK_DETAIL_ROWS_LOST 3u   /* the transmit buffer overflowed */
+#define LINK_DETAIL_HOST_SILENT 4u /* no byte from the host for host_timeout_ms (cause watchdog_expired) */
+
+/* Run states of struct link_status. */
+#define LINK_STATE_IDLE   0u
+#define LINK_STATE_ARMED  1u      /* started, waiting for the output to open (emulation) */
+#define LINK_STATE_ACTIVE 2u
+#define LINK_STATE_ENDED  3u      /* ended, its end frame not sent yet */
+
+struct link_status {
+    uint32_t state;           /* LINK_STATE_* */
+    int32_t code;             /* the output code written last (the 0 V code between runs) */
+    uint32_t host_timeout_ms; /* as in the hello frame */
+    uint32_t runs_ended;      /* runs ended since reset; 0: `end` is all zero */
+    int32_t last_rx_step;     /* sample at which the last byte from the host arrived in the last run */
+    struct link_end end;      /* the end frame of the last run that ended */
+};
 
 struct link_fault {
     uint32_t ipsr;            /* exception number */

@@ -8,7 +8,9 @@
 
 #include <stdint.h>
 
+#ifndef REG32   /* a host test may map the registers onto a fake block */
 #define REG32(addr) (*(volatile uint32_t *)(uintptr_t)(addr))
+#endif
 
 /* ---- Cortex-M4 core ------------------------------------------------------------------ */
 #define SCB_VTOR   REG32(0xE000ED08u)
@@ -41,6 +43,12 @@
 #define DEMCR_TRCENA (1u << 24)
 #define DWT_CTRL   REG32(0xE0001000u)
 #define DWT_CYCCNT REG32(0xE0001004u)
+
+/* DBGMCU (MCU debug component): RM0390 33.16, RM0090 38.16. DBGMCU_APB1_FZ is reset by
+ * power-on only, not by a system or watchdog reset. */
+#define DBGMCU_APB1_FZ REG32(0xE0042008u)
+#define DBGMCU_APB1_FZ_DBG_WWDG_STOP (1u << 11)
+#define DBGMCU_APB1_FZ_DBG_IWDG_STOP (1u << 12)
 
 /* ---- Interrupt numbers (position in the vector table after the 16 core entries) ------- */
 #define IRQ_TIM2    28

@@ -59,15 +59,25 @@ FLASH_ADDRESS = 0x08000000
 
 # ---- link.h ---------------------------------------------------------------------------
 SYNC = b"\xa5\x5a"
-LINK_MAGIC = b"LFJCSTM1"
-HELLO = struct.Struct("<8s6If3I2f24s64s")
+LINK_MAGIC = b"LFJCSTM2"
+HELLO = struct.Struct("<8s6If3I2f24s64sI3f")
 END = struct.Struct("<IiIiIIIfiIIIII")
+STATUS = struct.Struct("<IiIIi" + END.format.lstrip("<"))
+STATES = {0: "idle", 1: "armed", 2: "active", 3: "ended"}
+# During a run the board ends it (watchdog_expired, detail 4) after the hello frame's
+# host_timeout_ms without a byte from the host: the host sends an empty line (the
+# heartbeat: no answer) at most this often, and more often for a shorter timeout.
+HEARTBEAT_S = 0.05
+# 'stop' is sent until the board acknowledges it: STOP_TRIES times, STOP_ACK_S apart.
+STOP_TRIES = 8
+STOP_ACK_S = 0.25
 FAULT = struct.Struct("<IIIi")
 IO_NAMES = {1: "board", 2: "emu"}
 OUTPUT_NAMES = {1: "dac", 2: "pwm"}
 DETAILS = {0: None, 1: "the virtual cart's frame had not arrived by the next timer interrupt",
            2: "a virtual cart frame failed its checksum or sequence",
-           3: "the board's transmit buffer overflowed: rows were lost"}
+           3: "the board's transmit buffer overflowed: rows were lost",
+           4: "no byte from the host within the board's host timeout: the host stopped or hung"}
 CART_OUT = struct.Struct("<BBHBB")
 CART_IN = struct.Struct("<BBiiBB")
 CART_OUT_SYNC, CART_IN_SYNC = 0xC5, 0x3C
@@ -165,6 +175,8 @@ class Link:
         self.fd = -1
         self._sock = None
         self._buf = bytearray()
+        self._last_send = 0.0
+        self.last_frame_at = time.monotonic()
         deadline = time.monotonic() + timeout
         try:
             if port.startswith("unix:") or port.startswith("tcp:"):
@@ -225,6 +237,7 @@ class Link:
 
     def send(self, line: str) -> None:
         data = (line + "\n").encode()
+        self._last_send = time.monotonic()
         while data:
             select.select([], [self.fd], [], 1.0)
             try:
@@ -267,6 +280,7 @@ class Link:
                         chk = b[5 + n] | (b[6 + n] << 8)
                         if fletcher16(body) == chk:
                             del b[:7 + n]
+                            self.last_frame_at = time.monotonic()
                             return chr(body[0]), body[3:]
                         del b[:2]
                         continue
@@ -286,6 +300,23 @@ class Link:
                 raise BoardError(f"the board refused {what}: {payload.decode(errors='replace')}")
             if kind in kinds:
                 return kind, payload
+
+    def heartbeat(self, interval: float = HEARTBEAT_S) -> None:
+        """An empty line if nothing was sent for ``interval`` s: during a run the board
+        takes any byte as the host's sign of life (no answer)."""
+        if time.monotonic() - self._last_send >= interval:
+            self.send("")
+
+    def status(self, timeout: float = 5.0) -> dict:
+        """The board's ``status``: run state, the output code written last, its host timeout,
+        and the end frame of the last run that ended (``end`` None if none has)."""
+        self.send("status")
+        payload = self.expect("S", timeout, "'status'")[1]
+        if len(payload) != STATUS.size:
+            raise BoardError(f"the board's status has {len(payload)} bytes, expected {STATUS.size}")
+        v = STATUS.unpack(payload)
+        return {"state": STATES.get(v[0], "?"), "code": v[1], "host_timeout_ms": v[2], "runs_ended": v[3],
+                "last_rx_step": v[4], "end": end_frame(payload[20:]) if v[3] else None}
 
     def command(self, line: str, timeout: float = 5.0) -> bytes:
         """Send ``line``; the text of the board's acceptance (a refusal raises)."""
@@ -323,6 +354,10 @@ class Hello:
     ref_offset: float
     controllers: tuple
     config_sha256: str
+    host_timeout_ms: int = 0
+    braking_margin: float = 0.0     # the board's supervisor: braking zone factor (0: off)
+    rms_limit_v: float = 0.0        # its RMS voltage limit (0: off)
+    rms_window_s: float = 0.0
 
     @classmethod
     def parse(cls, payload: bytes) -> Hello:
@@ -335,7 +370,7 @@ class Hello:
         names = v[13].rstrip(b"\0").decode(errors="replace")
         return cls(IO_NAMES.get(v[1], "?"), OUTPUT_NAMES.get(v[2], "?"), v[3], v[4], bool(v[5]), v[6], v[7],
                    v[8], v[9], v[10], v[11], v[12], tuple(names.split(",")) if names else (),
-                   v[14].decode(errors="replace"))
+                   v[14].decode(errors="replace"), v[15], v[16], v[17], v[18])
 
 
 def check_controller(hello: Hello, controller: str) -> None:
@@ -415,16 +450,108 @@ class SerialRun:
     controller: str | None = None   # the law the board acknowledged ("ctrl <name>")
     wall_time_s: float = 0.0
     detail: str | None = None
+    stops_sent: int = 0             # 'stop' commands sent by stop_run
+    orphan_stopped: dict | None = None  # end frame of a run found active at connect, which was stopped
+
+
+def _row(payload: bytes) -> tuple:
+    k = struct.unpack_from("<I", payload)[0]
+    return k, struct.unpack_from(f"<{(len(payload) - 4) // 4}f", payload, 4)
+
+
+class _DeferStopSignals:
+    """While stopping the board, a further Ctrl-C (or another stop signal) must not cut the
+    stop short: in the main thread the stop signals are only noted (``self.seen``) and the
+    previous handlers come back on leaving; elsewhere nothing changes (the caller also
+    catches a nested ``KeyboardInterrupt``)."""
+
+    def __init__(self):
+        self.seen = []
+        self._old = {}
+
+    def __enter__(self):
+        import threading
+
+        from lfjc.hardware.harness import STOP_SIGNALS
+        if threading.current_thread() is threading.main_thread():
+            for sig in STOP_SIGNALS:
+                try:
+                    old = signal.getsignal(sig)
+                    if old != signal.SIG_IGN:
+                        self._old[sig] = signal.signal(sig, lambda signum, frame: self.seen.append(signum))
+                except (ValueError, OSError):
+                    pass
+        return self
+
+    def __exit__(self, *exc):
+        for sig, old in self._old.items():
+            signal.signal(sig, old if old is not None else signal.SIG_DFL)
+        self._old.clear()
+
+
+def stop_run(link, res: SerialRun, tries: int = STOP_TRIES, ack_timeout: float = STOP_ACK_S,
+             end_timeout: float = 5.0) -> None:
+    """Stop the board's run: ``stop`` until the board acknowledges it (``A stop``, or ``X
+    stop: no run is active`` when the run had ended already), at most ``tries`` times
+    ``ack_timeout`` apart, then the rows up to the end frame into ``res``. Further stop
+    signals meanwhile are held off (:class:`_DeferStopSignals`). ``BoardError`` (one line)
+    when no acknowledgement came: the board may still be running."""
+    from lfjc.hardware.harness import Stopped
+
+    sent, acked, deadline = 0, False, 0.0
+    with _DeferStopSignals():
+        while res.end is None and res.fault is None:
+            try:
+                if not acked and time.monotonic() >= deadline:
+                    if sent >= tries:
+                        raise BoardError(
+                            f"the board did not acknowledge 'stop' ({tries} tries over {tries * ack_timeout:g} s): "
+                            f"it may still be running with the amplifier enabled; reset it (its output then "
+                            f"goes to 0 V)")
+                    link.send("\nstop")   # the newline first ends a line a signal may have cut short
+                    sent += 1
+                    res.stops_sent = sent
+                    deadline = time.monotonic() + ack_timeout
+                f = link.frame(max(0.0, deadline - time.monotonic()))
+            except (KeyboardInterrupt, Stopped):
+                continue   # a further stop signal outside the main thread: the stop goes on
+            if f is None:
+                if acked:
+                    res.detail = res.detail or f"the board acknowledged 'stop' but sent no end frame " \
+                                               f"within {end_timeout:g} s"
+                    return
+                continue
+            kind, payload = f
+            if kind == "R":
+                res.rows.append(_row(payload))
+            elif kind == "E":
+                res.end = end_frame(payload)
+            elif kind == "F":
+                res.fault = FAULT.unpack(payload)
+                res.detail = "CPU fault on the board (exception %d, CFSR 0x%08x, PC 0x%08x); output at 0 V" \
+                    % res.fault[:3]
+            elif not acked and ((kind == "A" and payload == b"stop") or (kind == "X" and payload.startswith(b"stop:"))):
+                acked = True
+                deadline = time.monotonic() + end_timeout
 
 
 def run_serial(port: str, controller: str, reference: str, frequency: float, amplitude: float, n_steps: int,
                timeout: float = 5.0, gains=None, stop_after: int | None = None, commands=(),
-               config_sha256: str | None = None) -> SerialRun:
+               config_sha256: str | None = None, on_row=None) -> SerialRun:
     """One run on the board at ``port``: ``hello`` (its config must be ``config_sha256`` when
     given; ``controller`` must be a law lfjc knows and the board reports,
     :func:`check_controller`), ``ctrl`` (acknowledged with the law's name), ``ref``, gains,
-    ``start N``; rows until the end frame. ``stop_after`` sends ``stop`` after that many rows
-    (as Ctrl-C does); extra ``commands`` are sent after the start (tests)."""
+    ``start N``; rows until the end frame, with a heartbeat to the board at least every
+    :data:`HEARTBEAT_S`. ``stop_after`` stops the run after that many rows (as Ctrl-C does);
+    extra ``commands`` are sent after the start (tests); ``on_row(n)`` is called with the
+    number of rows received after each.
+
+    A stop signal (Ctrl-C: ``KeyboardInterrupt``, or ``lfjc``'s :class:`Stopped`) during the
+    run, or ``timeout`` s without a frame, stops the board with :func:`stop_run` (``stop``
+    resent until acknowledged) and returns what arrived; the board reports the stop as
+    ``sigint``."""
+    from lfjc.hardware.harness import Stopped
+
     res = SerialRun()
     with Link(port, timeout) as link:
         res.hello = h = link.hello(timeout)
@@ -432,6 +559,13 @@ def run_serial(port: str, controller: str, reference: str, frequency: float, amp
             raise BoardError(f"the board's image was built from another config ({h.config_sha256[:12]}..., "
                              f"expected {config_sha256[:12]}...): flash it again with 'lfjc flash --board stm32f4'")
         check_controller(h, controller)
+        st = link.status(timeout)
+        if st["state"] != "idle":
+            # A run no host reads (its host died; this session's bytes now keep it alive):
+            # stopped before this one starts.
+            orphan = SerialRun()
+            stop_run(link, orphan, end_timeout=timeout)
+            res.orphan_stopped = orphan.end
         ack = link.command(f"ctrl {controller}", timeout).decode(errors="replace")
         if ack != f"ctrl {controller}":  # the board names the law it chose
             raise BoardError(f"the board answered {ack!r} to 'ctrl {controller}', not that it runs {controller}: "
@@ -442,25 +576,30 @@ def run_serial(port: str, controller: str, reference: str, frequency: float, amp
             if not h.runtime_gains:
                 raise BoardError("this image has no runtime gains: flash lfjc_stm32f4_gains")
             link.command(f"gain {i} {board_number(v)}", timeout)
+        beat = min(HEARTBEAT_S, h.host_timeout_ms / 5000.0) if h.host_timeout_ms else HEARTBEAT_S
         t0 = time.monotonic()
-        link.command(f"start {n_steps}", timeout)
-        for c in commands:
-            link.send(c)
-        stopping = False
+        stop = False
         try:
+            link.command(f"start {n_steps}", timeout)
+            for c in commands:
+                link.send(c)
             while True:
-                f = link.frame(timeout)
+                link.heartbeat(beat)
+                f = link.frame(min(timeout, beat))
                 if f is None:
-                    res.detail = f"no frame from the board for {timeout:g} s"
-                    break
+                    if time.monotonic() - link.last_frame_at >= timeout:
+                        res.detail = f"no frame from the board for {timeout:g} s"
+                        stop = True
+                        break
+                    continue
                 kind, payload = f
                 if kind == "R":
-                    k = struct.unpack_from("<I", payload)[0]
-                    vals = struct.unpack_from(f"<{(len(payload) - 4) // 4}f", payload, 4)
-                    res.rows.append((k, vals))
-                    if stop_after is not None and len(res.rows) >= stop_after and not stopping:
-                        link.send("stop")
-                        stopping = True
+                    res.rows.append(_row(payload))
+                    if on_row is not None:
+                        on_row(len(res.rows))
+                    if stop_after is not None and len(res.rows) >= stop_after:
+                        stop = True
+                        break
                 elif kind == "E":
                     res.end = end_frame(payload)
                     break
@@ -469,17 +608,14 @@ def run_serial(port: str, controller: str, reference: str, frequency: float, amp
                     res.detail = "CPU fault on the board (exception %d, CFSR 0x%08x, PC 0x%08x); output at 0 V" \
                         % res.fault[:3]
                     break
-        except KeyboardInterrupt:
-            link.send("stop")
-            while res.end is None:
-                f = link.frame(timeout)
-                if f is None:
-                    break
-                if f[0] == "R":
-                    k = struct.unpack_from("<I", f[1])[0]
-                    res.rows.append((k, struct.unpack_from(f"<{(len(f[1]) - 4) // 4}f", f[1], 4)))
-                elif f[0] == "E":
-                    res.end = end_frame(f[1])
+        except (KeyboardInterrupt, Stopped):
+            stop = True
+        while stop:
+            try:
+                stop_run(link, res, end_timeout=timeout)
+                stop = False
+            except (KeyboardInterrupt, Stopped):
+                continue   # a signal before stop_run held them off: stop again
         res.wall_time_s = time.monotonic() - t0
     return res
 

@@ -1,0 +1,299 @@
+"""The STM32F4 image's safety paths that need no emulator: the host's stop of a board run
+(lfjc.hardware.board.stop_run, run_serial) against a fake link that loses stops, and the
+board's output conversion and debug-register setup (firmware_harness/stm32f4/io_board.c)
+compiled with the host's gcc, the latter against a fake register block."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import time
+from collections import deque
+
+import pytest
+
+from lfjc.hardware import board
+
+FW = board.FW_DIR
+ZERO = 2048
+
+
+# ---- the host's stop ----------------------------------------------------------------------
+def _end(cause="sigint", steps=3, stop_step=3) -> bytes:
+    return board.END.pack(board.CAUSE_INDEX[cause], dict(board.CAUSES)[cause], steps, stop_step, steps, 0, 0, 0.0,
+                          ZERO, 0, 0, 0, 0, 0)
+
+
+def _row(k: int) -> bytes:
+    return board.struct.pack("<I6f", k, *([0.0] * 6))
+
+
+class FakeBoard:
+    """A board's side of the link: each 'stop' it does not drop is answered with a row still
+    in flight, 'A stop' and the end frame; ``interrupt`` raises KeyboardInterrupt from the
+    first ``frame`` call (a second Ctrl-C while the host waits for the acknowledgement),
+    ``signal_self`` sends this process SIGINT instead."""
+
+    def __init__(self, drop_stops=0, answer=True, refuse=False, interrupt=False, signal_self=False):
+        self.sent, self.queue = [], deque()
+        self.drop, self.answer, self.refuse = drop_stops, answer, refuse
+        self.interrupt, self.signal_self = interrupt, signal_self
+
+    def send(self, line: str) -> None:
+        self.sent.append(line)
+        if line.split() == ["stop"]:
+            if self.drop > 0:
+                self.drop -= 1
+            elif self.answer:
+                ack = ("X", b"stop: no run is active") if self.refuse else ("A", b"stop")
+                self.queue.extend([("R", _row(2)), ack, ("E", _end())])
+
+    def frame(self, timeout: float):
+        if self.interrupt:
+            self.interrupt = False
+            raise KeyboardInterrupt
+        if self.signal_self:
+            self.signal_self = False
+            os.kill(os.getpid(), signal.SIGINT)
+        if self.queue:
+            return self.queue.popleft()
+        time.sleep(min(timeout, 0.002))
+        return None
+
+    def stops(self) -> int:
+        return sum(line.split() == ["stop"] for line in self.sent)
+
+
+def _stop(link, **kw):
+    res = board.SerialRun()
+    board.stop_run(link, res, ack_timeout=0.01, end_timeout=0.5, **kw)
+    return res
+
+
+@pytest.mark.parametrize("dropped", [0, 1, 5])
+def test_stop_is_resent_until_the_board_acknowledges_it(dropped):
+    link = FakeBoard(drop_stops=dropped)
+    res = _stop(link)
+    assert link.stops() == res.stops_sent == dropped + 1
+    assert board.CAUSES[res.end["cause"]][0] == "sigint" and [k for k, _ in res.rows] == [2]
+    # every stop starts on a fresh line: one cut short by a signal cannot swallow it
+    assert all(line == "\nstop" for line in link.sent)
+
+
+def test_a_stop_never_acknowledged_gives_up_with_one_line_saying_the_board_may_run():
+    link = FakeBoard(answer=False)
+    with pytest.raises(board.BoardError, match="may still be running") as exc:
+        _stop(link, tries=4)
+    assert link.stops() == 4 and "\n" not in str(exc.value)
+
+
+def test_a_run_that_had_ended_already_counts_as_stopped():
+    link = FakeBoard(refuse=True)
+    res = _stop(link)
+    assert link.stops() == 1 and res.end is not None
+
+
+def test_a_second_ctrl_c_during_the_stop_does_not_cut_it_short():
+    link = FakeBoard(drop_stops=2, interrupt=True)
+    res = _stop(link)
+    assert res.end is not None and link.stops() == 3
+
+
+def test_a_second_sigint_during_the_stop_is_held_off_and_the_handler_restored():
+    before = signal.getsignal(signal.SIGINT)
+    link = FakeBoard(drop_stops=1, signal_self=True)
+    res = _stop(link)                      # would raise KeyboardInterrupt without the deferral
+    assert res.end is not None and link.stops() == 2
+    assert signal.getsignal(signal.SIGINT) is before
+
+
+class FakeLink(board.Link):
+    """run_serial's Link over a FakeBoard-like script: hello, status (idle), the commands'
+    acknowledgements, then ``rows`` rows ``row_s`` apart; Ctrl-C after ``ctrl_c_at`` rows."""
+
+    instances = []
+
+    def __init__(self, port, timeout=5.0, rows=100, row_s=0.0, ctrl_c_at=None, drop_stops=0):
+        self.port, self.fd, self._sock, self._buf = port, -1, None, bytearray()
+        self._last_send = 0.0
+        self.last_frame_at = time.monotonic()
+        self.board = FakeBoard(drop_stops=drop_stops)
+        self.rows, self.row_s, self.ctrl_c_at, self.k = rows, row_s, ctrl_c_at, None
+        FakeLink.instances.append(self)
+
+    def close(self):
+        pass
+
+    def send(self, line: str) -> None:
+        self._last_send = time.monotonic()
+        from lfjc.derive import CONTROLLERS
+        b, words = self.board, line.split()
+        b.send(line)
+        if words == ["hello"]:
+            b.queue.append(("H", board.HELLO.pack(board.LINK_MAGIC, 2, 1, 4, 20, 0, 1000, 1e-3, 10 ** 9, 0, ZERO,
+                                                  20 / 4096, 0.0, ",".join(CONTROLLERS).encode(), b"0" * 64, 250,
+                                                  1.5, 6.0, 10.0)))
+        elif words == ["status"]:
+            b.queue.append(("S", board.STATUS.pack(0, ZERO, 250, 0, -1, *board.END.unpack(bytes(board.END.size)))))
+        elif words and words[0] in ("ctrl", "ref", "start"):
+            b.queue.append(("A", " ".join(words[:2] if words[0] == "ctrl" else words[:1]).encode()))
+            if words[0] == "start":
+                self.k = 0
+
+    def frame(self, timeout: float):
+        b = self.board
+        if b.queue:
+            f = b.queue.popleft()
+            self.last_frame_at = time.monotonic()
+            return f
+        if self.k is None or self.k >= self.rows or b.stops():
+            time.sleep(min(timeout, 0.002))
+            return None
+        if self.ctrl_c_at is not None and self.k == self.ctrl_c_at:
+            self.ctrl_c_at = None
+            raise KeyboardInterrupt
+        time.sleep(self.row_s)
+        self.k += 1
+        self.last_frame_at = time.monotonic()
+        if self.k == self.rows:
+            b.queue.append(("E", _end("completed", self.rows, -1)))
+        return "R", _row(self.k - 1)
+
+
+def _run(monkeypatch, **kw):
+    FakeLink.instances.clear()
+    monkeypatch.setattr(board, "Link", lambda port, timeout=5.0: FakeLink(port, timeout, **kw))
+    monkeypatch.setattr(board, "STOP_ACK_S", 0.01)
+    monkeypatch.setattr(board.stop_run, "__defaults__", (board.STOP_TRIES, 0.01, 5.0))
+    res = board.run_serial("fake", "lqr", "square", 0.2, 0.02, 10 ** 6, timeout=0.3)
+    return res, FakeLink.instances[0].board
+
+
+def test_ctrl_c_during_a_run_resends_stop_until_acknowledged_and_keeps_the_rows(monkeypatch):
+    res, fb = _run(monkeypatch, rows=1000, ctrl_c_at=40, drop_stops=3)
+    assert fb.stops() == res.stops_sent == 4
+    assert board.CAUSES[res.end["cause"]][0] == "sigint" and len(res.rows) == 41
+
+
+def test_a_silent_board_is_stopped_rather_than_left_running(monkeypatch):
+    res, fb = _run(monkeypatch, rows=0, drop_stops=1)      # no row after the start: timeout
+    assert "no frame from the board" in res.detail and fb.stops() == 2 and res.end is not None
+
+
+def test_the_host_sends_a_heartbeat_during_a_run(monkeypatch):
+    res, fb = _run(monkeypatch, rows=150, row_s=0.002)     # 0.3 s of rows
+    beats = [line for line in fb.sent if line == ""]       # an empty line: no answer, just a byte
+    assert res.end is not None and len(res.rows) == 150 and fb.stops() == 0
+    assert len(beats) >= 4, fb.sent
+
+
+# ---- io_board.c on the host ----------------------------------------------------------------
+_need_gcc = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
+
+_CODE_MAIN = r"""
+#include <stdint.h>
+#include <stdio.h>
+int32_t io_volts_to_code(double volts);
+int main(void)
+{
+    double v;
+    while (scanf("%lf", &v) == 1)
+        printf("%ld\n", (long)io_volts_to_code(v));
+    return 0;
+}
+"""
+
+_FAKE_REGS_H = r"""
+#include <stdint.h>
+volatile uint32_t *fake_reg(uint32_t addr);
+#define REG32(addr) (*fake_reg((uint32_t)(addr)))
+"""
+
+# Every access to a register of interest prints the state before it: DAC_CR, DAC_DHR12R1,
+# DBGMCU_APB1_FZ and the address accessed.
+_REGS_MAIN = r"""
+#include <stdint.h>
+#include <stdio.h>
+#include "io.h"
+#define N 64
+static uint32_t addr[N], val[N];
+static int n;
+static uint32_t *slot(uint32_t a)
+{
+    int i;
+    for (i = 0; i < n; i++)
+        if (addr[i] == a)
+            return &val[i];
+    addr[n] = a;
+    val[n] = 0;
+    return &val[n++];
+}
+volatile uint32_t *fake_reg(uint32_t a)
+{
+    if (a == 0x40007400u || a == 0x40007408u || a == 0xE0042008u || a == 0x40003000u)
+        printf("%08x %u %u %u\n", (unsigned)a, (unsigned)*slot(0x40007400u), (unsigned)*slot(0x40007408u),
+               (unsigned)*slot(0xE0042008u));
+    return slot(a);
+}
+int main(void)
+{
+    *slot(0xE0042008u) = 0x1800u | 0x3u;   /* as OpenOCD leaves it, and two timer freeze bits */
+    (void)io_init();
+    io_watchdog_start();
+    printf("init %u %u %u\n", (unsigned)*slot(0x40007400u), (unsigned)*slot(0x40007408u), (unsigned)*slot(0xE0042008u));
+    *slot(0xE0042008u) |= 0x1800u;          /* a debugger attached since */
+    (void)io_run_open();
+    printf("open %u\n", (unsigned)*slot(0xE0042008u));
+    return 0;
+}
+"""
+
+
+def _compile(tmp_path, name, main_src, defs=(), fake_regs=False):
+    (tmp_path / f"{name}_main.c").write_text(main_src)
+    cmd = ["gcc", "-std=c99", "-O1", "-Wall", "-Wextra", "-Werror", f"-I{FW}", *defs]
+    if fake_regs:
+        (tmp_path / "fake_regs.h").write_text(_FAKE_REGS_H)
+        cmd += ["-include", str(tmp_path / "fake_regs.h")]
+    exe = tmp_path / name
+    p = subprocess.run([*cmd, str(FW / "io_board.c"), str(tmp_path / f"{name}_main.c"), "-o", str(exe), "-lm"],
+                       capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    return exe
+
+
+@_need_gcc
+@pytest.mark.parametrize("variant", ["dac", "pwm"])
+def test_volts_to_code_maps_non_finite_and_out_of_range_to_zero_volts(tmp_path, variant):
+    pwm = variant == "pwm"
+    exe = _compile(tmp_path, "code", _CODE_MAIN, ["-DLFJC_OUTPUT_PWM"] if pwm else [])
+    zero, lsb, lo, hi = (0, 10.0 / 4200, -4200, 4200) if pwm else (ZERO, 20.0 / 4096, 0, 4095)
+    cases = {"nan": zero, "-nan": zero, "inf": zero, "-inf": zero, "1e30": zero, "-1e30": zero,
+             "10.000001": zero, "-10.000001": zero, "1e300": zero, "-1e308": zero,
+             "10": hi, "-10": lo, "9.999": hi, "0": zero, "-0": zero, "1e-30": zero,
+             repr(lsb): zero + 1, repr(-lsb): zero - 1, repr(0.49 * lsb): zero, repr(0.51 * lsb): zero + 1,
+             repr(-0.51 * lsb): zero - 1, "5": zero + round(5 / lsb), "-5": zero - round(5 / lsb)}
+    out = subprocess.run([str(exe)], input="\n".join(cases) + "\n", capture_output=True, text=True, check=True)
+    got = dict(zip(cases, map(int, out.stdout.split())))
+    assert got == cases
+
+
+@_need_gcc
+def test_the_dac_holds_zero_volts_before_it_is_enabled_and_a_halt_does_not_freeze_the_watchdog(tmp_path):
+    """io_init against a fake register block: DAC_DHR12R1 holds the 0 V code at every
+    access after DAC_CR's EN1 is set; DBG_IWDG_STOP and DBG_WWDG_STOP are cleared (other
+    freeze bits kept) before the watchdog is started, and again at each run's open."""
+    exe = _compile(tmp_path, "regs", _REGS_MAIN, fake_regs=True)
+    lines = subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout.splitlines()
+    trace = [ln.split() for ln in lines if not ln.startswith(("init", "open"))]
+    init = [ln for ln in lines if ln.startswith("init")][0].split()
+    opened = [ln for ln in lines if ln.startswith("open")][0].split()
+    assert (int(init[1]) & 1, int(init[2]), int(init[3])) == (1, ZERO, 0x3)
+    assert int(opened[1]) == 0x3
+    states = [(a, int(cr), int(dhr), int(fz)) for a, cr, dhr, fz in trace]
+    assert any(cr & 1 for _, cr, _, _ in states) or int(init[1]) & 1
+    assert all(dhr == ZERO for _, cr, dhr, _ in states if cr & 1), states
+    kr = [fz for a, _, _, fz in states if a == "40003000"]
+    assert kr and all(fz & 0x1800 == 0 for fz in kr), states
