@@ -135,7 +135,8 @@ def seeds(tmp_path_factory, cfg):
         c = parse_config(_edit_rig(default, **values), f"<{name}>")
         (d["rig_profile"] / name).write_text(rig.profile_text(c, {"encoder_offsets": [-2147483647, 2147483647]}))
     # The lines board.run_serial sends (hello, ctrl, ref, gain, start; stop as Ctrl-C does).
-    (d["link"] / "run").write_text("hello\nctrl agdi\nref square 0.2 0.02\nstart 10000\nstop\n")
+    (d["link"] / "run").write_text("hello\nstatus\nctrl agdi\nref square 0.2 0.02\nhost_timeout 250\n"
+                                   "start 10000\n\n\nstop\nstop\n")  # empty lines: the host's heartbeat
     law = build_controller("lqr", cfg)
     (d["link"] / "gains").write_text("hello\nctrl lqr\nref sine 0.5 0.01\n"
                                      + "".join(f"gain {i} {float(v):.15g}\n" for i, v in enumerate(law.p))
