@@ -174,12 +174,45 @@ def _dpi(text):
     return v
 
 
-def _add_figure_options(p, directory: bool) -> None:
-    """``--dpi`` (and ``--format`` for a command that writes figures into a directory)."""
+def _figsize(text):
+    try:
+        w, h = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--figsize must be W,H in inches, got {text!r}") from None
+    if not (0.5 <= w <= 50 and 0.5 <= h <= 50):
+        raise argparse.ArgumentTypeError(f"--figsize: each of W,H must be in [0.5, 50] in, got {text!r}")
+    return (w, h)
+
+
+class _FigureSettings(argparse.Action):
+    """``--figsize`` / ``--style``: stored, and the command then runs within
+    :func:`lfjc.io.plots.figure_settings` of both (``--dpi`` is applied by :func:`main`). The
+    subcommand's ``func`` is already in the namespace when its options are parsed."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        setattr(namespace, self.dest, values)
+        func = getattr(namespace, "func", None)
+        if func is not None and not getattr(func, "_figure_settings", False):
+            def run(args, _func=func):
+                from lfjc.io.plots import figure_settings
+                with figure_settings(figsize=getattr(args, "figsize", None), style=getattr(args, "style", None)):
+                    return _func(args)
+            run._figure_settings = True
+            namespace.func = run
+
+
+def _add_figure_options(p, directory: bool, dpi_default=None) -> None:
+    """``--dpi``, ``--figsize``, ``--style`` (and ``--format`` for a command that writes figures
+    into a directory)."""
     if directory:
         p.add_argument("--format", choices=("png", "pdf", "svg"), default="png",
                        help="figure format (default png)")
-    p.add_argument("--dpi", type=_dpi, default=None, help="figure resolution of PNG files (default 150)")
+    p.add_argument("--dpi", type=_dpi, default=dpi_default, help="figure resolution of PNG files (default 150)")
+    p.add_argument("--figsize", type=_figsize, action=_FigureSettings, metavar="W,H",
+                   help="figure size in inches (default: each figure's size in the style)")
+    p.add_argument("--style", choices=("screen", "paper"), action=_FigureSettings,
+                   help="screen (default), or paper: 3.5 in wide (7 in for multi-column figures), "
+                        "fonts sized for print")
 
 
 def _columns_arg(text):
@@ -348,6 +381,9 @@ _INPUT_OPTIONS = (("config", "--config"), ("scenario", "--scenario"), ("plant_sc
 def _inputs_of(args, **more) -> dict:
     """``{option: path}`` of the input files ``args`` name (and ``more``, e.g. a positional log)."""
     out = {}
+    if hasattr(args, "config") and args.config is None:  # the config read when none is given
+        from lfjc.core.config import DEFAULT_CONFIG
+        out["--config (the default)"] = str(DEFAULT_CONFIG)
     for dest, opt in _INPUT_OPTIONS:
         v = getattr(args, dest, None)
         if isinstance(v, (list, tuple)):
@@ -662,6 +698,8 @@ def cmd_run(args) -> int:
         return _run_serial(args)
     if args.port:
         raise UsageError("--port is for --daq serial only")
+    if args.board and args.daq != "quanser":
+        raise UsageError("--board is for --daq quanser only (the Quanser board to open)")
     cfg = _load(args)
     if cfg.sha256 != _generated_config_sha256():
         raise UsageError(f"generated_c/ was not generated from {cfg.path}: run 'lfjc codegen --config "
@@ -1566,6 +1604,7 @@ def build_parser() -> argparse.ArgumentParser:
     d = sub.add_parser("demo", help="regenerate, build, run the generated loops on the virtual cart, report")
     d.add_argument("--out", default="out/demo", help="report directory (default out/demo)")
     d.add_argument("--config", help="TOML config (default configs/lfjc_default.toml)")
+    _add_figure_options(d, directory=False)
     d.set_defaults(func=cmd_demo)
 
     g = sub.add_parser("codegen", help="generate the C of the controllers, plant and filter")
@@ -1590,8 +1629,7 @@ def build_parser() -> argparse.ArgumentParser:
     pc.add_argument("--config", help="TOML config (default configs/lfjc_default.toml)")
     pc.add_argument("--out", required=True, help="report directory")
     pc.add_argument("--quick", action="store_true", help="a 4-condition subset (for tests)")
-    pc.add_argument("--format", choices=("png", "pdf", "svg"), default="png", help="figure format (default png)")
-    pc.add_argument("--dpi", type=_dpi, default=150, help="figure resolution (default 150)")
+    _add_figure_options(pc, directory=True, dpi_default=150)
     pc.set_defaults(func=cmd_paper_conditions)
 
     ab = sub.add_parser("ablation", help="LQR, LQI, GDI, GDI + integral, fixed-gain sliding mode, AGDI per "

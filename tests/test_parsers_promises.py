@@ -540,3 +540,52 @@ def test_identify_refuses_a_log_that_identifies_nothing(tmp_path, capfd, name, e
                        stdin=subprocess.DEVNULL)
     assert p.returncode == 2 and p.stdout == "" and _tree(tmp_path) == before, (p.returncode, p.stdout)
     assert p.stderr.count("\n") == 1 and needle in p.stderr, p.stderr
+
+
+# --- found by an independent corpus (456 cases from the README's promises) ---------------------
+
+@pytest.mark.parametrize("text,needle", [("c1 = 1e308\n", "[two_loop].c1 = 1e+308: above"),
+                                         ("c3 = 1e200\n", "[two_loop].c3 = 1e+200: above")])
+def test_a_gain_whose_square_overflows_is_refused_by_its_bound(tmp_path, capsys, text, needle):
+    """c2 = c1^2/4 (critical damping) used to overflow into a traceback beyond 1.3e154."""
+    g = tmp_path / "g.toml"
+    g.write_text(text)
+    argv = RUN[:4] + ["agdi"] + RUN[5:] + ["--gains", g, "--log", tmp_path / "o.csv"]
+    assert not _breaks_promise(argv, tmp_path, capsys)
+    main([str(a) for a in argv])
+    assert needle in _error_line(capsys)
+
+
+def test_a_config_gain_whose_square_overflows_is_refused_by_its_bound(tmp_path, capsys, default_text):
+    import re
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(re.sub(r"(?m)^c1 = \S+", "c1 = 1e200", default_text, count=1))
+    argv = SIM + ["--config", cfg, "--log", tmp_path / "o.csv"]
+    assert not _breaks_promise(argv, tmp_path, capsys)
+    main([str(a) for a in argv])
+    assert "[two_loop].c1 = 1e+200: above" in _error_line(capsys)
+
+
+def test_board_is_for_the_quanser_backend_only(tmp_path, capsys):
+    argv = RUN + ["--board", "q8_usb", "--log", tmp_path / "o.csv"]
+    assert not _breaks_promise(argv, tmp_path, capsys)
+    main([str(a) for a in argv])
+    assert "--board is for --daq quanser only" in _error_line(capsys)
+
+
+@pytest.mark.parametrize("command", ["identify", "tune"])
+def test_save_config_over_the_config_read_by_default_is_refused(tmp_path, capsys, monkeypatch, command):
+    """Without --config the default config is the input: --save-config must not replace it."""
+    from lfjc.core import config
+    default = tmp_path / "lfjc_default.toml"
+    default.write_text(config.DEFAULT_CONFIG.read_text())
+    monkeypatch.setattr(config, "DEFAULT_CONFIG", default)
+    log = tmp_path / "in.csv"
+    log.write_text("".join(malformed.valid_log_lines()))
+    argv = ({"identify": ["identify", log], "tune": ["tune", "--controller", "lqr"]}[command]
+            + ["--save-config", default])
+    before = default.read_bytes()
+    assert not _breaks_promise(argv, tmp_path, capsys)
+    main([str(a) for a in argv])
+    assert "is also the input --config (the default)" in _error_line(capsys)
+    assert default.read_bytes() == before

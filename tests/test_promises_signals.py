@@ -70,7 +70,8 @@ def _start(project, argv, new_session=False, env=None):
                             text=True, start_new_session=new_session, env=env)
 
 
-@pytest.mark.parametrize("sig", (signal.SIGQUIT, signal.SIGUSR2, signal.SIGTERM, signal.SIGHUP, signal.SIGINT))
+@pytest.mark.parametrize("sig", (signal.SIGQUIT, signal.SIGUSR2, signal.SIGTERM, signal.SIGHUP, signal.SIGINT,
+                                 signal.SIGUSR1, signal.SIGALRM))
 @pytest.mark.parametrize("to_group", (False, True))
 @pytest.mark.slow
 def test_a_stop_signal_ends_the_run_at_0_V(built_project, tmp_path, sig, to_group):
@@ -82,6 +83,24 @@ def test_a_stop_signal_ends_the_run_at_0_V(built_project, tmp_path, sig, to_grou
     side = _ended_at_zero_volts(log)
     assert proc.returncode == 128 + sig, err
     assert side["exit_reason"] == signal.Signals(sig).name.lower(), side
+    assert [p.name for p in tmp_path.iterdir() if ".tmp" in p.name] == []
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig", (signal.SIGKILL, signal.SIGSEGV))
+def test_lfjc_killed_in_a_way_it_cannot_handle_still_stops_the_harness(built_project, tmp_path, sig):
+    """lfjc killed (SIGKILL) or crashed (SIGSEGV, no handler): the harness, handed to another
+    parent, stops by itself at 0 V with a complete log (``--stop-with-parent``)."""
+    log = tmp_path / "run.csv"
+    proc = _start(built_project, [*RUN, "--log", str(log)], new_session=True)
+    _wait_running(log, proc)
+    os.kill(proc.pid, sig)
+    proc.communicate(timeout=60)
+    deadline = time.monotonic() + 30
+    while _harness_pids(log.parent) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    side = _ended_at_zero_volts(log)
+    assert side["exit_reason"] == "parent_ended", side
     assert [p.name for p in tmp_path.iterdir() if ".tmp" in p.name] == []
 
 

@@ -44,6 +44,7 @@ void cli_usage(void)
            "               [--scenario FILE] (sim only; the flat file lfjc run writes)\n"
            "               [--max-consecutive-overruns N] [--max-overruns M] (0: no limit)\n"
            "               [--gains FILE] (the flat file lfjc run writes: runtime gains)\n"
+           "               [--stop-with-parent PID] (stop when the process PID that started us ends)\n"
            "       lfjc_fw --check --daq quanser [--rig PROFILE] --report REPORT.json\n"
            "               [--pulse-volts V] [--pulse-duration S] [--max-displacement M]\n"
            "               [--scale-tolerance F]\n"
@@ -308,6 +309,13 @@ int cli_parse(int argc, char **argv, fw_options *o, char *err, size_t errlen)
                 o->max_consecutive_overruns = n;
             else
                 o->max_overruns = n;
+        } else if (strcmp(a, "--stop-with-parent") == 0) {
+            long n;
+            if (parse_count(v, &n) != 0 || n < 1) {
+                snprintf(err, errlen, "--stop-with-parent: '%s' is not a process id", v);
+                return -1;
+            }
+            o->parent_pid = n;
         } else if (strcmp(a, "--gains") == 0) {
             if (take_path("--gains", v, &o->gains_path, err, errlen) != 0)
                 return -1;

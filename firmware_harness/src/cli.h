@@ -31,6 +31,7 @@ typedef struct {
      * takes US microseconds more. latency_us 0: none. */
     long latency_step, latency_us, latency_every;
     const char *gains_path;        /* --gains FILE, or NULL */
+    long parent_pid;               /* --stop-with-parent PID (0: not given) */
     int help;
     /* Rig bring-up and profile (rig_check.c, rig_profile.h) */
     const char *rig_path;   /* --rig FILE: wiring, I/O mode, calibration; NULL: defaults */

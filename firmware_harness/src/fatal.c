@@ -15,6 +15,7 @@ static void on_fatal(int sig)
 {
     if (!in_fatal) {
         in_fatal = 1;
+        signal(SIGALRM, SIG_DFL); /* a stop signal otherwise (rt.c); here it must end us */
         alarm(1); /* SIGALRM's default action ends a write that never returns */
         if (fatal_ops != NULL && fatal_ops->emergency_zero != NULL)
             fatal_ops->emergency_zero(fatal_handle);

@@ -62,6 +62,13 @@ static fw_cause signal_cause(int sig)
     case SIGQUIT: return FW_SIGQUIT;
     case SIGUSR2: return FW_SIGUSR2;
     case SIGPIPE: return FW_SIGPIPE;
+    case SIGUSR1: return FW_SIGUSR1;
+    case SIGALRM: return FW_SIGALRM;
+    case SIGVTALRM: return FW_SIGVTALRM;
+    case SIGPROF: return FW_SIGPROF;
+    case SIGXCPU: return FW_SIGXCPU;
+    case SIGXFSZ: return FW_SIGXFSZ;
+    case RT_SIGNAL_PARENT: return FW_SIGPARENT;
     default: return FW_SIGTERM;
     }
 }

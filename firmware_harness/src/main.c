@@ -102,6 +102,8 @@ int main(int argc, char **argv)
     }
     if (cli_parse(argc, argv, &o, err, sizeof err) != 0)
         return usage_error(err);
+    if (o.parent_pid > 0)
+        rt_watch_parent(o.parent_pid);
     if (o.help) {
         cli_usage();
         return 0;
@@ -292,7 +294,7 @@ int main(int argc, char **argv)
                 res.gains_reload_errors, gains_reload.err);
     exit_code = fw_cause_exit_code(res.cause);
     if (res.cause == FW_COMPLETED || res.cause == FW_SIGINT || res.cause == FW_SIGTERM ||
-        res.cause == FW_SIGHUP || res.cause == FW_SIGQUIT || res.cause == FW_SIGUSR2 || res.cause == FW_SIGPIPE)
+        res.cause == FW_SIGHUP || (res.cause >= FW_SIGQUIT && res.cause <= FW_SIGPARENT))
         fprintf(stderr, "lfjc_fw: %s after %ld steps; overruns %ld, worst latency %lld ns\n",
                 fw_cause_message(res.cause), res.steps, res.overruns, res.worst_latency_ns);
     else if (res.stop_step >= 0 && res.last_voltage == 0.0)

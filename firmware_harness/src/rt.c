@@ -7,6 +7,7 @@
 #include <stdio.h>
 #include <string.h>
 #include <sys/mman.h>
+#include <unistd.h>
 
 #define NS_PER_S 1000000000LL
 
@@ -24,7 +25,8 @@ int rt_install_signal_handlers(void)
 {
     /* Every catchable signal whose default action ends the process is a stop: the run
      * ends at the next cycle with 0 V and a complete log, whichever of them arrives. */
-    static const int sigs[] = {SIGINT, SIGTERM, SIGHUP, SIGQUIT, SIGUSR2, SIGPIPE};
+    static const int sigs[] = {SIGINT, SIGTERM, SIGHUP, SIGQUIT, SIGUSR2, SIGPIPE, SIGUSR1,
+                               SIGALRM, SIGVTALRM, SIGPROF, SIGXCPU, SIGXFSZ};
     const int nsigs = (int)(sizeof sigs / sizeof sigs[0]);
     struct sigaction sa;
     int i;
@@ -50,8 +52,17 @@ int rt_install_signal_handlers(void)
     return 0;
 }
 
+static long watched_parent;
+
+void rt_watch_parent(long pid)
+{
+    watched_parent = pid;
+}
+
 int rt_stop_signal(void)
 {
+    if (stop_signal == 0 && watched_parent > 0 && (long)getppid() != watched_parent)
+        stop_signal = RT_SIGNAL_PARENT;
     return (int)stop_signal;
 }
 

@@ -30,10 +30,19 @@ long rt_end_cycle(rt_period *p);
  * reports its lost samples through it. Returns the periods skipped (0: on time). */
 long rt_count_missed(rt_period *p, long missed);
 
-/* SIGINT/SIGTERM/SIGHUP set a flag (the first one received is kept); the loop's sleep
- * returns early on it. A signal inherited as ignored (nohup) stays ignored. */
+/* Every catchable signal whose default action ends the process (SIGINT, SIGTERM, SIGHUP,
+ * SIGQUIT, SIGUSR2, SIGPIPE, SIGUSR1 unless it reloads gains, SIGALRM, SIGVTALRM, SIGPROF,
+ * SIGXCPU, SIGXFSZ) sets a flag (the first one received is kept); the loop's sleep returns
+ * early on it. A signal inherited as ignored (nohup) stays ignored. */
 int rt_install_signal_handlers(void);
+/* The stop flag: 0, a signal number, or RT_SIGNAL_PARENT once the parent rt_watch_parent
+ * names is gone (checked on every call: the loop calls it every cycle). */
 int rt_stop_signal(void);
+#define RT_SIGNAL_PARENT 1000
+/* --stop-with-parent PID: stop (as a signal would) when our parent is no longer PID, that
+ * is when the process that started the run ended in any way, SIGKILL included, and we were
+ * handed to another parent. */
+void rt_watch_parent(long pid);
 /* SIGUSR1 sets a reload request (installed only when there is something to reload); the
  * loop takes it between samples. rt_take_reload returns 1 once per request. */
 int rt_install_reload_handler(void);

@@ -44,6 +44,13 @@ static const struct {
     {131, "sigquit", "quit (SIGQUIT)"},
     {140, "sigusr2", "stopped by SIGUSR2"},
     {141, "sigpipe", "broken pipe (SIGPIPE)"},
+    {138, "sigusr1", "stopped by SIGUSR1 (no --gains to reload)"},
+    {142, "sigalrm", "stopped by SIGALRM"},
+    {154, "sigvtalrm", "stopped by SIGVTALRM"},
+    {155, "sigprof", "stopped by SIGPROF"},
+    {152, "sigxcpu", "CPU time limit (SIGXCPU)"},
+    {153, "sigxfsz", "file size limit (SIGXFSZ)"},
+    {26, "parent_ended", "the process that started the run ended"},
 };
 
 static sup_extras extras;

@@ -32,6 +32,13 @@ typedef enum {
     FW_SIGQUIT,            /* the other catchable ways a process is told to end: each is a stop */
     FW_SIGUSR2,
     FW_SIGPIPE,
+    FW_SIGUSR1,            /* without --gains (with it, SIGUSR1 reloads them) */
+    FW_SIGALRM,
+    FW_SIGVTALRM,
+    FW_SIGPROF,
+    FW_SIGXCPU,
+    FW_SIGXFSZ,
+    FW_SIGPARENT,          /* the parent of --stop-with-parent ended */
     FW_N_CAUSES
 } fw_cause;
 

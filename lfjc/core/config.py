@@ -109,7 +109,7 @@ def critically_damped(rate_gain):
     """The error coefficient of a critically damped loop ``phi'' + a phi' + b phi = 0``:
     ``b = a^2 / 4`` (a double pole at ``-a / 2``). The one home of the rule ``c2 = c1^2/4``,
     ``c4 = c3^2/4``: ``[two_loop] damping = "critical"`` and ``lfjc.studies.agdi_tuning`` use it."""
-    return rate_gain**2 / 4
+    return rate_gain * rate_gain / 4  # not **: beyond 1.3e154 that raises, this is inf (refused by the bounds)
 
 
 def equivalent_mass(p):

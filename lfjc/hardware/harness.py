@@ -35,7 +35,9 @@ class HarnessError(RuntimeError):
 # The signals that stop a run cleanly, in the harness and in ``lfjc`` around it: every
 # catchable signal whose default action would end the process (SIGPIPE, which Python
 # ignores, is handled by the harness itself: firmware_harness/src/rt.c).
-STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT, signal.SIGUSR2)
+# SIGUSR1 is one too, except where it reloads gains (reload_signal_handler replaces it there).
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT, signal.SIGUSR2, signal.SIGUSR1,
+                signal.SIGALRM, signal.SIGVTALRM, signal.SIGPROF, signal.SIGXCPU, signal.SIGXFSZ)
 
 # How long a harness that was sent a stop signal may take to finish. After the signal it
 # ends the current cycle, writes 0 V (the motor is stopped from then on), then drains its
@@ -244,8 +246,9 @@ def gains_file_text(path, law, structure: str, cfg=None) -> tuple[str, dict]:
     rules = gain_rules(cfg, law.param_names)
     for i, j in rules.squared_quarter:  # damping = "critical": c2 from c1, c4 from c3, as in a config
         src, dst = law.param_names[i], law.param_names[j]
-        if dst not in data:  # given, it must be the computed value (gain_rules_problem below)
-            values[dst] = critically_damped(values[src])
+        derived = critically_damped(values[src])
+        if dst not in data and math.isfinite(derived):  # given, it must be the computed value (gain_rules_problem
+            values[dst] = derived                         # below); not finite: src's own bound says why
     problem = gains_problem(law, cfg, values, str(p))
     if problem:
         raise refuse(problem)
@@ -498,7 +501,9 @@ def run(args: list[str], build_dir: Path = BUILD_DIR, grace_s: float = STOP_GRAC
 
     with stop_signal_handlers(forward), reload_signal_handler(on_reload, lambda: proc), \
             _stopped_on_the_way_out(lambda: proc, args, grace_s):
-        proc = subprocess.Popen([str(binary), *args])
+        # --stop-with-parent: should lfjc end in a way it cannot handle (SIGKILL, a crash),
+        # the harness, handed to another parent, stops at 0 V with a complete log by itself.
+        proc = subprocess.Popen([str(binary), *args, "--stop-with-parent", str(os.getpid())])
         for signum in received:  # came in while the harness was being started
             proc.send_signal(signum)
         deadline = None
