@@ -334,3 +334,18 @@ def test_two_builds_at_once_both_succeed(built_project):
     results = [(p.wait(timeout=600), p.stderr.read()) for p in procs]
     assert all(rc == 0 for rc, _ in results), results
     assert os.access(built_project / "build" / "fw" / "lfjc_fw", os.X_OK)
+
+
+def test_a_harness_older_than_lfjc_is_refused_with_the_fix(tmp_path):
+    """A binary without an option lfjc passes (built before it existed) is not run with it:
+    one line saying to rebuild, rather than the harness's unknown-option error."""
+    from lfjc.hardware import harness
+    d = tmp_path / "fw"
+    d.mkdir(mode=0o755)
+    b = d / harness.BINARY
+    marker = tmp_path / "ran"
+    b.write_text(f"#!/bin/sh\n[ \"$1\" = --help ] && {{ echo 'usage: lfjc_fw --daq ...'; exit 0; }}\ntouch {marker}\n")
+    b.chmod(0o755)
+    with pytest.raises(harness.HarnessError, match=r"built from older sources than this lfjc .*--stop-with-parent.*lfjc build"):
+        harness.binary_path(d)
+    assert not marker.exists()

@@ -139,6 +139,9 @@ def test_long_unpaced_run_interrupted_keeps_its_rows(built, tmp_path):
 FAKE = """\
 #!{python}
 import os, signal, sys, time
+if "--help" in sys.argv:
+    print("usage: ... [--stop-with-parent PID]")  # the options lfjc requires (harness.REQUIRED_OPTIONS)
+    sys.exit(0)
 log = sys.argv[sys.argv.index("--log") + 1]
 tmp = f"{{log}}.tmp.{{os.getpid()}}.Ab12Cd"  # the name runlog.c gives it (mkstemp)
 def stop(signum, frame):

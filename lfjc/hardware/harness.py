@@ -396,7 +396,32 @@ def binary_path(build_dir: Path = BUILD_DIR) -> Path:
     why = untrusted(build_dir, "build directory") or untrusted(b, "harness binary")
     if why:
         raise HarnessError(f"{why}: not run (rebuild it with 'lfjc build' in a directory of yours)")
+    if not _takes_options(b, REQUIRED_OPTIONS):
+        raise HarnessError(f"{b} was built from older sources than this lfjc (it has no "
+                           f"{', '.join(REQUIRED_OPTIONS)}): in a project, update its firmware_harness/ "
+                           f"(lfjc init --force replaces the files init wrote, configs/ included: keep a copy of "
+                           f"your edits), then run 'lfjc build'")
     return b
+
+
+# Options of lfjc_fw that lfjc relies on (firmware_harness/src/cli.c); a binary built before
+# they existed is refused with the fix, rather than failing on an unknown option.
+REQUIRED_OPTIONS = ("--stop-with-parent",)
+_OPTIONS_SEEN: dict = {}
+
+
+def _takes_options(binary: Path, options) -> bool:
+    """Whether ``binary --help`` lists every one of ``options`` (asked once per binary file)."""
+    st = binary.stat()
+    key = (str(binary), st.st_mtime_ns, st.st_size)
+    if key not in _OPTIONS_SEEN:
+        try:
+            p = subprocess.run([str(binary), "--help"], capture_output=True, text=True, timeout=30)
+            text = p.stdout + p.stderr
+        except (OSError, subprocess.SubprocessError):
+            text = ""
+        _OPTIONS_SEEN[key] = text
+    return all(o in _OPTIONS_SEEN[key] for o in options)
 
 
 def _signal_name(n: int) -> str:
