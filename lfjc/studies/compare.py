@@ -101,7 +101,7 @@ def run_compare(cfg, out_dir, duration: float | None = None, sensor: str = "idea
 
     # Figs. 4-6 are drawn in a forked child while this process runs the other deviation and
     # the sweep (two cores; matplotlib is the slowest part of the study).
-    child = _start_child(_time_figures, runs, out, sensor, fmt) if figures else None
+    child = _start_child(_time_figures, runs, out, sensor, fmt, cfg.limits.voltage_limit) if figures else None
     # The other deviation function, reported beside the configured one (formulation note 1.7).
     other = "quadratic" if cfg.two_loop.deviation == "linear" else "linear"
     cfg_o = cfg.replace("two_loop", deviation=other)
@@ -211,6 +211,9 @@ def render_report(res: dict) -> str:
         f"config `{sc['config']}` (sha256 {sc['config_sha256'][:12]}).",
         f"Units: {res['units']}. The paper states neither T nor units: compare ratios.",
         "",
+        f"Every table and figure below: `{compare_command(res)}` (add `--style paper` for print figures "
+        "3.5 in or 7 in wide, `--figsize W,H` in inches, `--dpi N`).",
+        "",
     ]
     for key, title, table in (("itae_xjc", "x_jc", "Table 1"), ("itae_xc", "x_c", "Table 2")):
         pk = "xjc" if key == "itae_xjc" else "xc"
@@ -225,12 +228,17 @@ def render_report(res: dict) -> str:
                         f"{PAPER_ITAE[pk][lab][s] / PAPER_ITAE[pk]['LQR'][s]:.3f}"]
             lines.append("| " + " | ".join(row) + " |")
         lines.append("")
+    lines += [_figure(f"fig4_square.{fx}", "Fig. 4 analogue, square reference: positions, tracking error, "
+                      "difference to AGDI (a zoom on the first step)"), "",
+              _figure(f"fig5_sine.{fx}", "Fig. 5 analogue, sine reference: positions, tracking error, "
+                      "difference to AGDI"), ""]
     lines += ["## Voltage", "", "| Controller | peak abs(u) square (V) | RMS u square (V) | peak abs(u) sine (V) | RMS u sine (V) |",
               "|---|---|---|---|---|"]
     for lab in ("LQR", "GDI", "AGDI"):
         lines.append(f"| {lab} | {sim['square'][lab]['peak_u']:.3g} | {sim['square'][lab]['rms_u']:.3g} | "
                      f"{sim['sine'][lab]['peak_u']:.3g} | {sim['sine'][lab]['rms_u']:.3g} |")
-    lines.append("")
+    lines += ["", _figure(f"fig6_voltage.{fx}", "Fig. 6 analogue: motor voltage of both references (shaded: "
+                          "|u| at the voltage limit)"), ""]
     best = {f"{s} {k}": min(("LQR", "GDI", "AGDI"), key=lambda lab: sim[s][lab][k])
             for s in SCENARIOS for k in ("itae_xc", "itae_xjc")}
     won = sum(v == "AGDI" for v in best.values())
@@ -276,9 +284,26 @@ def render_report(res: dict) -> str:
                 for p in pts:
                     lines.append(f"| {lab} | {p[0]:.3g} | {_fmt(p[1])} | {_fmt(p[2])} |")
             lines.append("")
+        lines += [_figure(f"fig_tradeoff.{fx}", "ITAE against RMS voltage along the sweeps; GDI relative to AGDI"), ""]
     lines += [f"Figures (sensor path '{res['scenario']['sensor']}'): fig4_square.{fx} (Fig. 4 analogue), "
               f"fig5_sine.{fx} (Fig. 5), fig6_voltage.{fx} (Fig. 6), fig_tradeoff.{fx}.", ""]
     return "\n".join(lines)
+
+
+def compare_command(res: dict) -> str:
+    """The ``lfjc compare`` command line that writes this study (``--out DIR`` left to the reader)."""
+    sc = res["scenario"]
+    cmd = f"lfjc compare --out DIR --sensor {sc['sensor']} --duration {res['T']:g}"
+    if sc.get("config") and not str(sc["config"]).endswith("configs/lfjc_default.toml"):
+        cmd += f" --config {sc['config']}"
+    fx = res.get("figure_format", "png")
+    return cmd + (f" --format {fx}" if fx != "png" else "")
+
+
+def _figure(name: str, caption: str) -> str:
+    """A figure of the report: embedded (PNG, SVG) or linked (PDF), with its caption."""
+    link = f"![{caption}]({name})" if not name.endswith(".pdf") else f"[{caption}]({name})"
+    return f"{link}\n\nFigure `{name}`: {caption}."
 
 
 def _fmt(v):
@@ -291,21 +316,30 @@ DECIMATE = 4  # plotted samples: every 4th (4 ms at 1 kHz), finer than the figur
 BASELINE = "agdi"  # the difference columns show each other controller minus this one
 
 
-def _time_figures(runs, out: Path, sensor: str, fmt: str = "png") -> None:
+def _time_figures(runs, out: Path, sensor: str, fmt: str = "png", voltage_limit: float | None = None) -> None:
     """Figs. 4-6 analogues: per reference, positions against the reference (a zoom on the
     first step), the tracking error and the difference of each controller to AGDI (the
-    curves coincide at the scale of the first column); the voltages of both references."""
-    import matplotlib.pyplot as plt
+    curves coincide at the scale of the first column); the voltages of both references.
+    Samples with ``|u|`` at ``voltage_limit`` (None: the clamp's plateau) are shaded in the
+    voltage panels and marked by a strip per controller in the others."""
+    from lfjc.io.plots import styled
+    styled(_draw_time_figures)(runs, out, sensor, fmt, voltage_limit)
 
-    from lfjc.io.plots import _clip_start_spike, first_transition, length_scale, save_figure, style, zoom_inset
+
+def _draw_time_figures(runs, out, sensor, fmt, voltage_limit) -> None:
+    from lfjc.io.plots import (PAPER_WIDTH, SATURATION_LABEL, _clip_start_spike, figure_legend, first_transition,
+                               fit_ylim, legend_outside, length_scale, mark_saturation, new_figure,
+                               saturation_handle, saturation_intervals, save_figure, style, zoom_inset)
 
     names = ("lqr", "gdi", "agdi")
+    sat = {key: saturation_intervals(r.t, r.u, voltage_limit) for key, r in runs.items()}
     for sc, fname in (("square", f"fig4_square.{fmt}"), ("sine", f"fig5_sine.{fmt}")):
-        fig, axes = plt.subplots(2, 3, figsize=(15, 6.5), sharex=True)
+        fig, axes = new_figure((15, 7.0), (PAPER_WIDTH[2], 4.4), 2, 3, sharex=True)
         r0 = runs[("lqr", sc)]
         t = r0.t[::DECIMATE]
         ref = r0.ref[::DECIMATE, 0]
         window = first_transition(t, ref) if sc == "square" else None
+        marks = [(sat[(n, sc)], style(n)["color"]) for n in names]
         for row, (idx, lab) in enumerate(((0, "cart $x_c$"), (1, "joint cart $x_{jc}$"))):
             ax, ax_e, ax_d = axes[row]
             lines = [(t, ref * 1e3, dict(color="k", ls=":", lw=1, label="reference $r$"))]
@@ -319,7 +353,6 @@ def _time_figures(runs, out: Path, sensor: str, fmt: str = "png") -> None:
                     diff[name] = x - base
             for x, y, kw in lines:
                 ax.plot(x, y, **kw)
-            zoom_inset(ax, lines, window)
             # the sine's start transient would hide the steady error: scale to the rest
             k0 = t.size // 5 if sc == "sine" else 0
             fe, ue = length_scale(np.concatenate([e[k0:] for e in err.values()]))
@@ -330,25 +363,30 @@ def _time_figures(runs, out: Path, sensor: str, fmt: str = "png") -> None:
                     ax_d.plot(t, diff[name] * fd, **{**style(name, t.size, lw=1.0),
                                                        "label": f"{style(name)['label']} - AGDI"})
             if k0:
-                for a, f, series in ((ax_e, fe, err), (ax_d, fd, diff)):
-                    hi = max(float(np.max(np.abs(v[k0:]))) for v in series.values()) * f * 1.15
-                    a.set_ylim(-hi, hi)
+                fit_ylim(ax_e, [v[k0:] * fe for v in err.values()], pad=0.08)
+                fit_ylim(ax_d, [v[k0:] * fd for v in diff.values()], pad=0.08)
+            for a in (ax, ax_e, ax_d):
+                for k, (iv, color) in enumerate(marks):
+                    mark_saturation(a, iv, color, strip=k)
+            zoom_inset(ax, lines, window)
             ax.set_ylabel(f"{lab} (mm)")
             ax_e.set_ylabel(f"{lab} $- r$ ({ue})")
             ax_d.set_ylabel(f"{lab} difference ({ud})")
             for a in (ax, ax_e, ax_d):
                 a.grid(True, alpha=0.3)
-                a.legend(loc="lower left" if a is ax and window else "upper right", fontsize=7, ncol=2)
-        axes[0, 0].set_title("position", fontsize=10)
-        axes[0, 1].set_title("tracking error", fontsize=10)
-        axes[0, 2].set_title("difference to AGDI", fontsize=10)
-        fig.suptitle(f"{sc} reference")
+        axes[0, 0].set_title(f"{sc} reference: position")
+        axes[0, 1].set_title("tracking error")
+        legend_outside(axes[0, 2], "above", ncol=2)
+        handles, labels = axes[0, 0].get_legend_handles_labels()
+        if any(iv for iv, _ in marks):
+            handles.append(saturation_handle("0.4", f"{SATURATION_LABEL} (strip per controller)"))
+            labels.append(handles[-1].get_label())
+        figure_legend(fig, handles, labels)
         for a in axes[1]:
             a.set_xlabel("time $t$ (s)")
-        fig.subplots_adjust(left=0.06, right=0.99, top=0.9, bottom=0.08, hspace=0.12, wspace=0.28)
         save_figure(fig, out / fname)
 
-    fig, axes = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True)
+    fig, axes = new_figure((9, 7.0), (PAPER_WIDTH[1], 4.2), 2, 1, sharex=True)
     for ax, sc in zip(axes, SCENARIOS):
         lines = []
         t = runs[("lqr", sc)].t[::DECIMATE]
@@ -356,16 +394,23 @@ def _time_figures(runs, out: Path, sensor: str, fmt: str = "png") -> None:
             r = runs[(name, sc)]
             lines.append((t, r.u[::DECIMATE], style(name, t.size, lw=1.0)))
             ax.plot(*lines[-1][:2], **lines[-1][2])
+        marks = [(sat[(n, sc)], style(n)["color"]) for n in names]
+        for iv, color in marks:
+            mark_saturation(ax, iv, color)
         ax.set_ylabel("motor voltage $V_m$ (V)")
-        ax.set_title(f"{sc} reference", fontsize=10)
+        ax.set_title(f"{sc} reference")
         ax.grid(True, alpha=0.3)
-        ax.legend(loc="upper left", fontsize=8, ncol=3)
         if sc == "sine":
-            _clip_start_spike(ax, t, np.max(np.abs(np.vstack([ln[1] for ln in lines])), axis=0))
+            _clip_start_spike(ax, t, np.max(np.abs(np.vstack([ln[1] for ln in lines])), axis=0),
+                              series=[ln[1] for ln in lines])
         else:
-            zoom_inset(ax, lines, first_transition(t, runs[("lqr", sc)].ref[::DECIMATE, 0]))
+            zoom_inset(ax, lines, first_transition(t, runs[("lqr", sc)].ref[::DECIMATE, 0]), saturation=marks)
+    handles, labels = axes[0].get_legend_handles_labels()
+    if any(sat.values()):
+        handles.append(saturation_handle("0.4"))
+        labels.append(SATURATION_LABEL)
+    figure_legend(fig, handles, labels)
     axes[1].set_xlabel("time $t$ (s)")
-    fig.subplots_adjust(left=0.1, right=0.97, top=0.95, bottom=0.08, hspace=0.25)
     save_figure(fig, out / f"fig6_voltage.{fmt}")
 
 
@@ -373,13 +418,16 @@ def _tradeoff_figure(tradeoff, out: Path, T: float, sensor: str, fmt: str = "png
     """ITAE against RMS voltage along each controller's aggressiveness sweep (LQR: R scaled by
     ``LQR_R_SCALES``; GDI/AGDI: bandwidth scaled by ``BANDWIDTH_SCALES``); the default gains
     (scale 1) are the filled large markers."""
-    import matplotlib.pyplot as plt
+    from lfjc.io.plots import styled
+    styled(_draw_tradeoff_figure)(tradeoff, out, T, sensor, fmt)
 
-    from lfjc.io.plots import save_figure, style
+
+def _draw_tradeoff_figure(tradeoff, out, T, sensor, fmt) -> None:
+    from lfjc.io.plots import PAPER_WIDTH, figure_legend, legend_outside, new_figure, save_figure, style
 
     defaults = {"lqr": LQR_R_SCALES.index(1.0), "gdi": BANDWIDTH_SCALES.index(1.0),
                 "agdi": BANDWIDTH_SCALES.index(1.0)}
-    fig, axes = plt.subplots(2, 3, figsize=(15, 7.5), gridspec_kw={"width_ratios": (1, 1, 0.8)})
+    fig, axes = new_figure((15, 8.0), (PAPER_WIDTH[2], 5.0), 2, 3, gridspec_kw={"width_ratios": (1, 1, 0.8)})
     for i, sc in enumerate(SCENARIOS):
         for j, (col, lab) in enumerate(((1, "$x_c$"), (2, "$x_{jc}$"))):
             ax = axes[i, j]
@@ -392,13 +440,13 @@ def _tradeoff_figure(tradeoff, out: Path, T: float, sensor: str, fmt: str = "png
                 st["mfc"] = "none"
                 ax.plot(pts[:, 0], pts[:, col], **st)
                 d = defaults[name]
-                ax.plot(pts[d, 0], pts[d, col], st["marker"], color=st["color"], ms=9, mec="k")
+                ax.plot(pts[d, 0], pts[d, col], st["marker"], color=st["color"], ms=2.2 * st["ms"], mec="k",
+                        label="_default")
             ax.set_yscale("log")
             ax.set_xlabel("RMS voltage (V)")
             ax.set_ylabel(f"ITAE {lab} ({ITAE_UNITS.replace('^2', '$^2$')})")
-            ax.set_title(f"{sc} reference, {lab}", fontsize=10)
+            ax.set_title(f"{sc} reference, {lab}")
             ax.grid(True, which="both", alpha=0.3)
-            ax.legend(fontsize=8)
         # GDI and AGDI nearly coincide on the left: their ratio along the same bandwidth sweep
         ax = axes[i, 2]
         g = np.array(tradeoff[sc].get("GDI", []), float)
@@ -415,11 +463,12 @@ def _tradeoff_figure(tradeoff, out: Path, T: float, sensor: str, fmt: str = "png
             ax.minorticks_off()
         ax.set_xlabel("bandwidth scale (1 = default gains)")
         ax.set_ylabel("GDI / AGDI")
-        ax.set_title(f"{sc} reference: GDI relative to AGDI", fontsize=10)
+        ax.set_title(f"{sc}: GDI relative to AGDI")
         ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=8)
+    legend_outside(axes[0, 2], "right")
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    figure_legend(fig, handles, labels)
     sweep = (f"swept: LQR R x {', '.join(f'{v:g}' for v in LQR_R_SCALES)}; GDI/AGDI bandwidth x "
              f"{', '.join(f'{v:g}' for v in BANDWIDTH_SCALES)}; large filled marker: default gains")
-    fig.text(0.5, 0.01, sweep, ha="center", fontsize=8)
-    fig.subplots_adjust(left=0.07, right=0.98, top=0.95, bottom=0.1, hspace=0.35, wspace=0.3)
+    fig.supxlabel(sweep, fontsize="small")
     save_figure(fig, out / f"fig_tradeoff.{fmt}")

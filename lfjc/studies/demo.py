@@ -19,10 +19,41 @@ from lfjc.hardware import harness
 from lfjc.core.config import load_config
 from lfjc.derive import CONTROLLERS, build_controller
 from lfjc.io.logs import log_metrics, read_log
+from lfjc.io.report_html import write_report_html
 from lfjc.sim.metrics import compute_metrics
 from lfjc.sim.simulate import ClosedLoop
 
 REFERENCES = ("square", "sine")
+
+
+def glossary(cfg) -> list[str]:
+    """Markdown lines defining the symbols, references, laws and ITAE used by the reports."""
+    rc, lim = cfg.reference, cfg.limits.voltage_limit
+    A, f, off = rc.amplitude * 1e3, rc.frequency, rc.offset * 1e3
+    shift = f"{off:+g} mm " if off else ""
+    return [
+        "## Symbols and laws", "",
+        "- x_c: position of the cart (the motorised one), m (mm in the figures).",
+        "- x_jc: position of the joint cart, coupled to the cart by the spring K_s; the one to control, m.",
+        "- r: reference position for the joint cart (and, through the laws, for the cart), m.",
+        f"- u (V_m in the figures): motor voltage, V, clamped at +-{lim:g} V; the figures shade the samples "
+        "with |u| at that limit (saturated).",
+        f"- square reference: r = {shift}+{A:g} mm while frac(f t) < 1/2, {shift}-{A:g} mm after, f = {f:g} Hz "
+        f"(period {1 / f:g} s, A = {A:g} mm), derivatives zero between the jumps.",
+        f"- sine reference: r = {shift}{A:g} mm sin(2 pi f t), f = {f:g} Hz.",
+        "- LQR: linear-quadratic regulator, u = -K (x - [r, r, r', r']), K from Bryson's rule on the sampled "
+        "linear model.",
+        "- LQI: the LQR with integral action on the joint cart's error (x_jc - r), designed on the sampled "
+        "loop.",
+        "- GDI: generalised dynamic inversion in two loops (outer: joint cart -> a cart position command; "
+        "inner: cart -> voltage), each imposing error dynamics phi'' + c_1 phi' + c_2 phi = 0 through a "
+        "dynamically scaled Moore-Penrose inverse, with null-space control; no robust term.",
+        "- AGDI: adaptive GDI, the same two loops plus a sliding-mode robust term whose switching gain "
+        "adapts on line from the sliding surfaces S (C_hat(t)).",
+        "- ITAE: integral of t |e(t)| dt over [0, T], e = x_c - r or x_jc - r, in m s^2 (trapezoid over "
+        "the samples); lower is better.",
+        "",
+    ]
 
 
 def run_demo(out: Path, config=None, say=print) -> int:
@@ -72,17 +103,21 @@ def run_demo(out: Path, config=None, say=print) -> int:
                                   for lab, m in res["sim"][sc].items()))
     say(f"      -> {study}/report.md")
     say("[5/5] writing the report")
-    lines = [
-        "# Demo report",
-        "",
-        f"Config: `{cfg.path}` (sha256 `{cfg.sha256[:16]}`), T_s = {cfg.sampling.T_s * 1e3:g} ms, "
-        f"voltage limit {cfg.limits.voltage_limit:g} V, T = {duration:g} s. Produced by `make demo` "
-        "(`lfjc demo`).",
-        "",
+    lines = ["# Demo report", "",
+             f"Config: `{cfg.path}` (sha256 `{cfg.sha256[:16]}`), T_s = {cfg.sampling.T_s * 1e3:g} ms, "
+             f"voltage limit {cfg.limits.voltage_limit:g} V, T = {duration:g} s. Produced by `make demo` "
+             "(`lfjc demo --out DIR`, which writes this file, `report.html` with the figures embedded, the logs "
+             "and `study/`).", ""]
+    lines += glossary(cfg) + [
         "## The generated loop in the firmware harness (virtual cart, sensing as on the rig)",
         "",
         "ITAE in m s^2 over the logged samples, from the measured (encoder-quantized) positions in both "
         "columns; the Python column is the simulator's `--sensor rig` run of the same law.",
+        "",
+        "Reproduce: `lfjc demo --out DIR` (the table); one harness row: `lfjc build`, then "
+        f"`lfjc run --daq sim --controller C --reference R --duration {duration:g} --log LOG --fast "
+        "--sensor rig` and `lfjc analyze LOG`; its Python column: "
+        f"`lfjc simulate --controller C --reference R --sensor rig --duration {duration:g} --log LOG`.",
         "",
         "| controller | reference | ITAE x_c harness | ITAE x_c Python | ITAE x_jc harness | ITAE x_jc Python | "
         "peak abs(u) (V) |",
@@ -94,13 +129,16 @@ def run_demo(out: Path, config=None, say=print) -> int:
     lines += ["", "Logs: " + ", ".join(f"`fw_{c}_{r}.csv`" for c, r, _, _ in rows), ""]
     study_md = study / "report.md"
     if study_md.exists():
-        body = study_md.read_text().replace("](", "](study/")
-        lines += ["## Simulation study (paper Tables 1-2, Figs. 4-6)", "", body]
+        body = study_md.read_text().replace("](", "](study/").replace("`fig", "`study/fig")
+        lines += ["## Simulation study (paper Tables 1-2, Figs. 4-6)", "", "The report of `lfjc compare` "
+                  "(its own file: `study/report.md`), headings one level down.", "",
+                  "\n".join(("#" + ln) if ln.startswith("#") else ln for ln in body.splitlines())]
     write_text_atomic(out / "report.md", "\n".join(lines) + "\n")
+    write_report_html(out / "report.md")
     summary = {f"{c}/{r}": {"harness": {k: fw[k] for k in ("itae_xc", "itae_xjc", "peak_u", "rms_u")},
                             "python": {k: py[k] for k in ("itae_xc", "itae_xjc", "peak_u", "rms_u")}}
                for c, r, fw, py in rows}
     write_text_atomic(out / "harness_results.json", json.dumps(summary, indent=2, sort_keys=True) + "\n")
-    say(f"report: {out / 'report.md'}")
+    say(f"report: {out / 'report.md'}, {out / 'report.html'} (figures embedded)")
     say(f"figures: {study}/fig4_square.png, fig5_sine.png, fig6_voltage.png, fig_tradeoff.png")
     return 0

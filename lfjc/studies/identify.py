@@ -381,12 +381,16 @@ def replay(cfg, ident: Identified, log: Log, label: str = "", interval: int = 50
 def plot_fit(replays, path) -> None:
     """Measured and predicted positions and the residuals of each :class:`Replay` (the
     identification log, then a validation log), one column per log."""
-    import matplotlib.pyplot as plt
+    from lfjc.io.plots import styled
+    styled(_draw_fit)(replays, path)
 
-    from lfjc.io.plots import length_scale, save_figure
+
+def _draw_fit(replays, path) -> None:
+    from lfjc.io.plots import PAPER_WIDTH, figure_legend, length_scale, new_figure, save_figure
 
     n = len(replays)
-    fig, axes = plt.subplots(3, n, figsize=(7.5 * n, 8), sharex="col", squeeze=False)
+    fig, axes = new_figure((7.5 * n, 8.4), (PAPER_WIDTH[1 if n == 1 else 2], 4.6), 3, n, sharex="col",
+                           squeeze=False)
     for j, rp in enumerate(replays):
         a0, a1, a2 = axes[:, j]
         for k, (lab, col) in enumerate((("cart $x_c$", "tab:blue"), ("joint cart $x_{jc}$", "tab:orange"))):
@@ -394,18 +398,17 @@ def plot_fit(replays, path) -> None:
             a.plot(rp.t, rp.measured[:, k] * 1e3, color="0.2", lw=1.4, label="measured")
             a.plot(rp.t, rp.predicted[:, k] * 1e3, color=col, ls="--", lw=1.0, label="identified model")
             a.set_ylabel(f"{lab} (mm)")
-            a.set_title(f"{rp.label}: {lab}, fit {rp.fit_pct[k]:.2f} %", fontsize=10)
-            a.legend(loc="upper right", fontsize=8)
+            a.set_title(f"{rp.label}: {lab}, fit {rp.fit_pct[k]:.2f} %")
         e = rp.predicted - rp.measured
         f, unit = length_scale(e)
         a2.plot(rp.t, e[:, 0] * f, color="tab:blue", lw=0.8, label="$x_c$")
         a2.plot(rp.t, e[:, 1] * f, color="tab:orange", ls="-.", lw=0.8, label="$x_{jc}$")
         a2.set_ylabel(f"model $-$ measured ({unit})")
         a2.set_xlabel("time $t$ (s)")
-        a2.legend(loc="upper right", fontsize=8)
         for a in axes[:, j]:
             a.grid(True, alpha=0.3)
-    fig.text(0.5, 0.005, f"model restarted from the measured state every {replays[0].interval} samples",
-             ha="center", fontsize=8)
-    fig.tight_layout(rect=(0, 0.02, 1, 1))
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    h2, l2 = axes[2, 0].get_legend_handles_labels()
+    figure_legend(fig, handles + h2, labels + [f"model $-$ measured, {v}" for v in l2])
+    fig.supxlabel(f"model restarted from the measured state every {replays[0].interval} samples", fontsize="small")
     save_figure(fig, path)

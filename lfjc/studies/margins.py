@@ -645,12 +645,17 @@ def simulate_closed_loop(cfg, law: ControllerLaw, sensor: str, delay: float, n: 
 
 def plot_margins(loop: LoopModel, m: dict, path) -> None:
     """Bode (magnitude, phase) and Nyquist plots of ``L`` in one figure, written atomically."""
-    from lfjc.io.plots import plt, save_figure
+    from lfjc.io.plots import styled
+    styled(_draw_margins)(loop, m, path)
+
+
+def _draw_margins(loop: LoopModel, m: dict, path) -> None:
+    from lfjc.io.plots import PAPER_WIDTH, figure_legend, new_figure, save_figure
     T = loop.T_s
     w = _grid(T)
     Lw = loop.response(w)
     f = w / (2 * math.pi)
-    fig = plt.figure(figsize=(12, 6.5))
+    fig = new_figure((12, 7.0), (PAPER_WIDTH[2], 4.2), None)
     gs = fig.add_gridspec(2, 2, width_ratios=[1.25, 1])
     am, ap, an = fig.add_subplot(gs[0, 0]), fig.add_subplot(gs[1, 0]), fig.add_subplot(gs[:, 1])
     am.semilogx(f, 20 * np.log10(np.abs(Lw)), color="tab:blue")
@@ -687,7 +692,7 @@ def plot_margins(loop: LoopModel, m: dict, path) -> None:
     an.grid(True, alpha=0.3)
     an.set_xlabel("Re L")
     an.set_ylabel("Im L")
-    an.legend(loc="lower right", fontsize=8)
+    figure_legend(fig, *an.get_legend_handles_labels(), where="lower")
     fmt = lambda v, s="": "n/a" if v is None else f"{v:.3g}{s}"  # noqa: E731
     gm = lambda v: "inf" if v is None else f"{v:.3g} dB"  # noqa: E731  (stable loop: None = unbounded)
     if m["stable"]:
@@ -696,8 +701,6 @@ def plot_margins(loop: LoopModel, m: dict, path) -> None:
                  f"min|1+L| {m['modulus_margin']:.3g}")
     else:
         title = f"closed loop UNSTABLE (spectral radius {m['spectral_radius']:.4f})"
-    am.set_title(f"{loop.controller.upper()}, sensor {loop.sensor}, delay {loop.delay:g} samples: {title}",
-                 fontsize=9)
-    an.set_title("Nyquist (zoom at -1)", fontsize=9)
-    fig.tight_layout()
+    am.set_title(f"{loop.controller.upper()}, sensor {loop.sensor}, delay {loop.delay:g} samples:\n{title}")
+    an.set_title("Nyquist (zoom at -1)")
     save_figure(fig, path)

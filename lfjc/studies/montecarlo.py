@@ -308,19 +308,22 @@ def write_outputs(res: MonteCarloResult, out_dir, fmt: str = "png") -> list:
 
 def plot_montecarlo(res: MonteCarloResult, path):
     """Box plots of ITAE per controller (x_c, x_jc) and ITAE x_jc against the K_s factor."""
-    import matplotlib.pyplot as plt
+    from lfjc.io.plots import styled
+    return styled(_draw_montecarlo)(res, path)
 
-    from lfjc.io.plots import save_figure
+
+def _draw_montecarlo(res: MonteCarloResult, path):
+    from lfjc.io.plots import PAPER_WIDTH, legend_outside, new_figure, save_figure
 
     names = list(res.runs)
-    fig, axes = plt.subplots(1, 3, figsize=(14, 4.5))
+    fig, axes = new_figure((14, 4.8), (PAPER_WIDTH[2], 2.8), 1, 3)
     for ax, key, title in ((axes[0], "itae_xc", "cart $x_c$"), (axes[1], "itae_xjc", "joint cart $x_{jc}$")):
         data = [np.asarray(getattr(res.runs[n], key))[np.isfinite(getattr(res.runs[n], key))] for n in names]
         ax.boxplot(data, whis=(5, 95), showfliers=True)
         ax.set_xticks(range(1, len(names) + 1), [n.upper() for n in names])
         ax.set_yscale("log")
         ax.set_ylabel("ITAE (m s$^2$)")
-        ax.set_title(f"ITAE {title} (whiskers 5-95 %)", fontsize=10)
+        ax.set_title(f"ITAE {title} (whiskers 5-95 %)")
         ax.grid(True, alpha=0.3)
     ax = axes[2]
     from lfjc.io.plots import style
@@ -331,10 +334,9 @@ def plot_montecarlo(res: MonteCarloResult, path):
     ax.set_xlabel("factor on $K_s$")
     ax.set_ylabel("ITAE $x_{jc}$ (m s$^2$)")
     ax.set_yscale("log")
-    ax.legend()
+    legend_outside(ax, "above", ncol=2)
     ax.grid(True, alpha=0.3)
     fig.suptitle(f"{len(res.factors)} sampled plants, \u00b1{res.spread:.0%} on $K_s$, $m_{{jc}}$, $B_{{eq}}$, "
                  f"$B_{{eq,jc}}$; {res.reference} reference, T = {res.duration:g} s")
-    fig.tight_layout()
     save_figure(fig, path)
     return path

@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lfjc.core.atomic import atomic_path, write_text_atomic
+from lfjc.core.atomic import write_text_atomic
 from lfjc.studies.compare import PAPER_ITAE, SCENARIOS, deflection_itae
 from lfjc.derive import LABELS
 from lfjc.sim.metrics import ITAE_UNITS, itae
@@ -167,24 +167,30 @@ def render_report(rows: list[dict], pareto: dict, cfg) -> str:
     return "\n".join(lines)
 
 
-def plot_pareto(pareto: dict, out_dir, fmt: str = "png", dpi: int = 150) -> list[Path]:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+def plot_pareto(pareto: dict, out_dir, fmt: str = "png", dpi: int | None = None) -> list[Path]:
+    """``pareto_<reference>.<fmt>``: ITAE x_jc against ITAE x_c over the sweeps of
+    :func:`run_pareto`, with the deflection bound and the paper's point. ``dpi``: None keeps
+    the resolution of :func:`lfjc.io.plots.figure_settings`."""
+    from lfjc.io.plots import styled
+    return styled(_draw_pareto)(pareto, out_dir, fmt, dpi)
+
+
+def _draw_pareto(pareto, out_dir, fmt, dpi) -> list[Path]:
+    from lfjc.io.plots import PAPER_WIDTH, figure_legend, new_figure, save_figure
 
     paths = []
     style = {"LQR": ("tab:blue", "s", "-"), "GDI": ("tab:orange", "o", "--"), "AGDI": ("tab:green", "^", "-")}
     for sc, p in pareto.items():
-        fig, ax = plt.subplots(figsize=(6.0, 4.5))
+        fig, ax = new_figure((6.0, 5.6), (PAPER_WIDTH[1], 3.9))
         for lab, pts in p["points"].items():
             a = np.array(pts)
             color, marker, ls = style[lab]
             what = "R scale" if lab == "LQR" else "w"
-            ax.plot(a[:, 1], a[:, 2], ls, color=color, marker=marker, ms=5, lw=1.2,
+            ax.plot(a[:, 1], a[:, 2], ls, color=color, marker=marker, lw=1.2,
                     label=f"{lab} (swept: {what})")
             if lab != "LQR":
                 i = int(np.argmin(np.abs(a[:, 0] - p["default_w"])))
-                ax.plot(a[i, 1], a[i, 2], marker, color=color, ms=11, mfc="none", mew=1.5)
+                ax.plot(a[i, 1], a[i, 2], marker, color=color, ms=11, mfc="none", mew=1.5, label="_default")
         b = p["deflection_bound"]
         if b > 0:
             xs = np.linspace(0, b, 200)
@@ -194,19 +200,22 @@ def plot_pareto(pareto: dict, out_dir, fmt: str = "png", dpi: int = 150) -> list
         ax.set_ylabel("ITAE of x_jc (m s²)")
         ax.set_xscale("log")
         ax.set_yscale("log")
+        # limits from the points (the shaded region reaches down to 0, i.e. -inf on log axes)
+        xy = np.vstack([ln.get_xydata() for ln in ax.get_lines()])
+        for lim, v in ((ax.set_xlim, xy[:, 0]), (ax.set_ylim, xy[:, 1])):
+            lo, hi = np.log10(v[v > 0].min()), np.log10(v[v > 0].max())
+            pad = 0.06 * ((hi - lo) or 1.0)
+            lim(10 ** (lo - pad), 10 ** (hi + pad))
         ax.set_title(f"{sc}: trade-off between the carts (circled: shipped w)")
-        ax.legend(fontsize=7, loc="best")
+        figure_legend(fig, *ax.get_legend_handles_labels(), ncol=2)
         ax.grid(True, which="both", lw=0.3)
-        fig.tight_layout()
         path = Path(out_dir) / f"pareto_{sc}.{fmt}"
-        with atomic_path(path) as tmp:
-            fig.savefig(tmp, dpi=dpi)
-        plt.close(fig)
+        save_figure(fig, path, dpi)
         paths.append(path)
     return paths
 
 
-def write_study(cfg, out_dir, quick: bool = False, fmt: str = "png", dpi: int = 150) -> dict:
+def write_study(cfg, out_dir, quick: bool = False, fmt: str = "png", dpi: int | None = None) -> dict:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     rows = run_conditions(cfg, quick)

@@ -116,42 +116,54 @@ def tables_markdown(runs: dict, cfg, controllers=CONTROLLERS, scenario=None) -> 
     return "\n".join(lines) + "\n"
 
 
-def plot_twin_compare(runs: dict, ref: str, path, controllers=CONTROLLERS) -> None:
+def plot_twin_compare(runs: dict, ref: str, path, controllers=CONTROLLERS, voltage_limit: float | None = None) -> None:
     """Positions (a zoom on the first step of a square reference), the voltage (its first
     transition zoomed: the saturated switching is a solid block at full scale) and each
-    controller's tracking error of the joint cart, on the twin."""
-    import matplotlib.pyplot as plt
+    controller's tracking error of the joint cart, on the twin. Samples with ``|u|`` at
+    ``voltage_limit`` (None: the clamp's plateau) are shaded in the voltage panel and marked by
+    a strip per controller in the others."""
+    from lfjc.io.plots import styled
+    styled(_draw_twin_compare)(runs, ref, path, controllers, voltage_limit)
 
-    from lfjc.io.plots import first_transition, length_scale, save_figure, style, zoom_inset
 
-    fig, axes = plt.subplots(4, 1, figsize=(10, 11), sharex=True)
+def _draw_twin_compare(runs, ref, path, controllers, voltage_limit) -> None:
+    from lfjc.io.plots import (PAPER_WIDTH, SATURATION_LABEL, figure_legend, first_transition, fit_ylim,
+                               length_scale, mark_saturation, new_figure, saturation_handle, saturation_intervals,
+                               save_figure, style, zoom_inset)
+
+    fig, axes = new_figure((10, 11), (PAPER_WIDTH[1], 5.6), 4, 1, sharex=True)
     first = runs[(controllers[0], ref)]["twin"][0]
     t, r = first.t, first.ref[:, 0]
     window = first_transition(t, r) if ref == "square" else None
     lines = {0: [(t, r * 1e3, dict(color="k", ls=":", lw=1, label="reference $r$"))],
              1: [(t, r * 1e3, dict(color="k", ls=":", lw=1, label="reference $r$"))], 2: []}
-    errs = {}
+    errs, marks = {}, []
     for name in controllers:
         res = runs[(name, ref)]["twin"][0]
         lines[0].append((res.t, res.x[:, 0] * 1e3, style(name, res.t.size, lw=1)))
         lines[1].append((res.t, res.x[:, 1] * 1e3, style(name, res.t.size, lw=1)))
         lines[2].append((res.t, res.u, style(name, res.t.size, lw=0.7)))
         errs[name] = (res.t, res.x[:, 1] - res.ref[:, 0])
+        marks.append((saturation_intervals(res.t, res.u, voltage_limit), style(name)["color"]))
     for k in (0, 1, 2):
         for x, y, kw in lines[k]:
             axes[k].plot(x, y, **kw)
-    zoom_inset(axes[0], lines[0], window)
-    # the voltage switches every few samples (quantization, friction): at full scale a solid
-    # block, so zoom on 60 ms of a hold (square: before the first step; sine: mid-run)
-    tu = 0.6 * window[0] + 0.4 * float(t[0]) if window is not None else float(t[t.size // 2])
-    zoom_inset(axes[2], lines[2], (tu, tu + 0.06))
     k0 = t.size // 5 if ref == "sine" else 0
     f, unit = length_scale(np.concatenate([e[k0:] for _, e in errs.values()]))
     for name, (x, e) in errs.items():
         axes[3].plot(x, e * f, **style(name, x.size, lw=0.8))
     if k0:
-        hi = max(float(np.max(np.abs(e[k0:]))) for _, e in errs.values()) * f * 1.15
-        axes[3].set_ylim(-hi, hi)
+        fit_ylim(axes[3], [e[k0:] * f for _, e in errs.values()], pad=0.08)
+    for iv, color in marks:
+        mark_saturation(axes[2], iv, color)
+    for a in (axes[0], axes[1], axes[3]):
+        for k, (iv, color) in enumerate(marks):
+            mark_saturation(a, iv, color, strip=k)
+    zoom_inset(axes[0], lines[0], window)
+    # the voltage switches every few samples (quantization, friction): at full scale a solid
+    # block, so zoom on 60 ms of a hold (square: before the first step; sine: mid-run)
+    tu = 0.6 * window[0] + 0.4 * float(t[0]) if window is not None else float(t[t.size // 2])
+    zoom_inset(axes[2], lines[2], (tu, tu + 0.06), saturation=marks)
     axes[0].set_ylabel("cart $x_c$ (mm)")
     axes[1].set_ylabel("joint cart $x_{jc}$ (mm)")
     axes[2].set_ylabel("motor voltage $V_m$ (V)")
@@ -159,9 +171,12 @@ def plot_twin_compare(runs: dict, ref: str, path, controllers=CONTROLLERS) -> No
     axes[3].set_xlabel("time $t$ (s)")
     for a in axes:
         a.grid(True, alpha=0.3)
-        a.legend(loc="upper left", fontsize=8, ncol=4)
     axes[0].set_title(f"digital twin, {ref} reference")
-    fig.tight_layout()
+    handles, labels = axes[0].get_legend_handles_labels()
+    if any(iv for iv, _ in marks):
+        handles.append(saturation_handle("0.4"))
+        labels.append(SATURATION_LABEL)
+    figure_legend(fig, handles, labels, ncol=3 if len(handles) > 4 else None)
     save_figure(fig, path)
 
 
@@ -185,7 +200,7 @@ def write_twin_compare(runs: dict, cfg, out_dir, controllers=CONTROLLERS, scenar
     written.append(js)
     for ref in REFERENCES:
         png = out_dir / f"twin_{ref}.{fmt}"
-        plot_twin_compare(runs, ref, png, controllers)
+        plot_twin_compare(runs, ref, png, controllers, cfg.limits.voltage_limit)
         written.append(png)
         for n in controllers:
             csv = out_dir / f"twin_{n}_{ref}.csv"
