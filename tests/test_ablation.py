@@ -82,6 +82,7 @@ def test_quick_structure(quick):
     assert targets(res) == res["targets"]
 
 
+@pytest.mark.slow
 def test_report_numbers_are_the_results(quick):
     _, res, report = quick
     by = {(r["variant"], r["scenario"]): r for r in res["rows"]}

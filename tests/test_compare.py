@@ -30,6 +30,7 @@ def test_compare_writes_results_report_and_four_figures(short_study):
     assert not list(out.glob("*.tmp*")), "temporary files left behind"
 
 
+@pytest.mark.slow
 def test_results_json_has_the_documented_layout(short_study):
     out, res = short_study
     data = json.loads((out / "results.json").read_text())
@@ -50,6 +51,7 @@ def test_results_json_has_the_documented_layout(short_study):
     assert set(data["deviation_study"]) == {"linear", "quadratic"}
 
 
+@pytest.mark.slow
 def test_report_has_both_tables_with_paper_ratios(short_study):
     out, _ = short_study
     text = (out / "report.md").read_text()

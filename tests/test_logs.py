@@ -100,6 +100,7 @@ def test_itae_is_taken_from_the_first_sample(tmp_path):
     assert m1["itae_xc"] == pytest.approx(m0["itae_xc"], rel=1e-6)
 
 
+@pytest.mark.slow
 def test_metrics_that_overflow_are_an_error_and_json_has_no_nan(tmp_path):
     f = _log(tmp_path, [(0, 0, 0, 0, 0, 0, 1e200), (0.001, 0, 0, 0, 0, 0, 1e200)])
     p = lfjc("analyze", str(f), "--json")

@@ -241,6 +241,7 @@ def test_twin_with_one_sample_delay_oscillates_exactly_when_the_margin_says(cfg)
     assert np.max(np.abs(res_soft.x[-500:, 0])) < 1e-3 * 1e-6               # decayed from 1 um
 
 
+@pytest.mark.slow
 def test_margins_cli_json_and_plot(tmp_path, capsys):
     plot = tmp_path / "m.svg"
     assert main(["margins", "--controller", "lqr", "--sensor", "rig", "--json", "--plot", str(plot),

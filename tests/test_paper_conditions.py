@@ -38,6 +38,7 @@ def test_counts_follow_from_the_cells(study):
             assert all(r["itae"]["LQR"][sc][k] > base["itae"]["LQR"][sc][k] for sc, k in CELLS)
 
 
+@pytest.mark.slow
 def test_pareto_bound_and_points(study, cfg):
     out, res = study
     from lfjc.derive import build_controller

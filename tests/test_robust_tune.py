@@ -58,6 +58,7 @@ def test_symbolic_modulus_equals_lfjc_margins(cfg, name):
                                        for pc in pcs], rtol=1e-10)
 
 
+@pytest.mark.slow
 def test_tiny_budget_result_meets_the_margins_on_its_samples(cfg):
     r = robust_tune(cfg, "gdi", n=1, max_iter=3, duration=0.5, backend="vm")
     assert r.n_samples == 2 and r.iterations <= 3

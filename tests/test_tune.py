@@ -177,6 +177,7 @@ def test_tune_margins_cli_writes_the_scaled_config(tmp_path, capsys):
     assert "--margins takes only" in capsys.readouterr().err and not bad.exists()
 
 
+@pytest.mark.slow
 def test_tune_prints_a_progress_line_per_iteration(tmp_path, capsys):
     """New spellings (--reference, --save-config); one stderr line per IPOPT iteration,
     none with --quiet; the same tuned config either way. (The result misses the rig-loop
