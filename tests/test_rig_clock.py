@@ -91,7 +91,9 @@ def test_a_late_reader_stops_at_the_configured_count(board_clocked):
 @needs_build
 def test_a_daq_fault_ends_at_zero(board_clocked):
     rc, side, calls, args = board_clocked("fault", 1.0, env={"LFJC_HIL_TEST_DOUBLE_FAIL": "hil_task_read_write@50"})
-    assert side["exit_reason"] == "daq_read_error" and side["stop_step"] == 50
+    # The 50th read fails: sample 50, plus the periods a busy machine made the loop skip
+    # before it (the board-clocked task counts them as lost samples, loop.c).
+    assert side["exit_reason"] == "daq_read_error" and side["stop_step"] == 50 + side["skipped_periods"], side
     assert side["last_voltage"] == 0 and _ends_at_zero_after_the_task(calls, args)
 
 
