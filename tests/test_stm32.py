@@ -75,12 +75,9 @@ def test_images_fit_the_board_and_start_in_flash(build):
 def test_ten_seconds_at_1khz_zero_missed_and_host_harness_itae(build, host_single, tmp_path, capsys):
     log = tmp_path / "board.csv"
     with _emulation(build) as emu:
-        try:
-            rc = main(["run", "--daq", "serial", "--port", emu.port, "--controller", "agdi", "--reference", "square",
-                       "--duration", "10", "--log", str(log)])
-            record = emu.stop()
-        finally:
-            emu.cleanup()
+        rc = main(["run", "--daq", "serial", "--port", emu.port, "--controller", "agdi", "--reference", "square",
+                   "--duration", "10", "--log", str(log)])
+        record = emu.stop()
     err = capsys.readouterr().err
     assert rc == 0, err
     line = [ln for ln in err.splitlines() if ln.startswith("lfjc: board")][-1]
@@ -105,11 +102,8 @@ def test_ten_seconds_at_1khz_zero_missed_and_host_harness_itae(build, host_singl
 
 def test_stop_command_ends_the_run_at_the_zero_volt_code(build):
     with _emulation(build) as emu:
-        try:
-            res = board.run_serial(emu.port, "lqr", "sine", 0.5, 0.02, 5000, stop_after=300)
-            record = emu.stop()
-        finally:
-            emu.cleanup()
+        res = board.run_serial(emu.port, "lqr", "sine", 0.5, 0.02, 5000, stop_after=300)
+        record = emu.stop()
     e = res.end
     assert res.stops_sent == 1                                  # acknowledged at the first try
     assert board.CAUSES[e["cause"]][0] == "sigint" and e["exit_code"] == 130
@@ -139,26 +133,23 @@ def test_a_killed_host_ends_the_run_at_the_zero_volt_code_within_the_host_timeou
     import signal
     import sys
     with _emulation(build) as emu:
+        host = subprocess.Popen([sys.executable, "-c", _KILLED_HOST, emu.port], stdout=subprocess.PIPE)
         try:
-            host = subprocess.Popen([sys.executable, "-c", _KILLED_HOST, emu.port], stdout=subprocess.PIPE)
-            try:
-                assert host.stdout.readline() == b"running\n"
-                assert host.poll() is None
-            finally:
-                host.send_signal(signal.SIGKILL)
-                host.wait()
-                host.stdout.close()
-            with board.Link(emu.port) as link:
-                f = link.frame(30.0)
-                while f is not None and f[0] != "E":
-                    f = link.frame(30.0)
-                assert f is not None, "no end frame after the host died"
-                e = board.end_frame(f[1])
-                st = link.status()
-                h = link.hello()
-            record = emu.stop()
+            assert host.stdout.readline() == b"running\n"
+            assert host.poll() is None
         finally:
-            emu.cleanup()
+            host.send_signal(signal.SIGKILL)
+            host.wait()
+            host.stdout.close()
+        with board.Link(emu.port) as link:
+            f = link.frame(30.0)
+            while f is not None and f[0] != "E":
+                f = link.frame(30.0)
+            assert f is not None, "no end frame after the host died"
+            e = board.end_frame(f[1])
+            st = link.status()
+            h = link.hello()
+        record = emu.stop()
     assert board.CAUSES[e["cause"]][0] == "watchdog_expired" and e["detail"] == 4 and e["exit_code"] == 18
     assert (st["state"], st["code"], st["end"]) == ("idle", ZERO, e)
     assert h.host_timeout_ms == st["host_timeout_ms"] == 250
@@ -178,11 +169,8 @@ def test_the_braking_zone_stops_the_run_where_the_host_harness_with_the_rig_defa
     zone stops it, at 0 V, where the host harness run with a --rig profile of the same
     values stops (same plant, same law in single precision)."""
     with _emulation(build) as emu:
-        try:
-            res = board.run_serial(emu.port, "lqr", "square", 0.2, 0.25, 3000)
-            record = emu.stop()
-        finally:
-            emu.cleanup()
+        res = board.run_serial(emu.port, "lqr", "square", 0.2, 0.25, 3000)
+        record = emu.stop()
     e = res.end
     assert board.CAUSES[e["cause"]][0] == "braking_zone" and e["exit_code"] == 22
     assert e["last_code"] == ZERO and _last_write(record) == (ZERO, board.CART_OUT_FINAL)
@@ -201,11 +189,8 @@ def test_the_braking_zone_stops_the_run_where_the_host_harness_with_the_rig_defa
 def test_a_silent_cart_times_out_and_the_output_goes_to_zero_volts(build, tmp_path):
     """The host stops answering after sample 300: the next interrupt finds no frame."""
     with _emulation(build, mute_at=300) as emu:
-        try:
-            res = board.run_serial(emu.port, "agdi", "square", 0.2, 0.02, 2000)
-            record = emu.stop()
-        finally:
-            emu.cleanup()
+        res = board.run_serial(emu.port, "agdi", "square", 0.2, 0.02, 2000)
+        record = emu.stop()
     e = res.end
     assert board.CAUSES[e["cause"]][0] == "daq_read_error" and e["detail"] == 1
     assert e["stop_step"] == 301 and e["steps"] == 301 and e["missed"] == 1
@@ -220,11 +205,8 @@ def test_a_silent_cart_times_out_and_the_output_goes_to_zero_volts(build, tmp_pa
 @pytest.mark.slow
 def test_a_non_finite_measurement_stops_at_the_zero_volt_code(build):
     with _emulation(build, nan_at=200) as emu:
-        try:
-            res = board.run_serial(emu.port, "gdi", "square", 0.2, 0.02, 2000)
-            record = emu.stop()
-        finally:
-            emu.cleanup()
+        res = board.run_serial(emu.port, "gdi", "square", 0.2, 0.02, 2000)
+        record = emu.stop()
     e = res.end
     assert board.CAUSES[e["cause"]][0] == "sensor_nonfinite" and e["exit_code"] == 11
     assert e["stop_step"] == 200 and e["steps"] == 200          # the NaN sample logs no row
@@ -233,11 +215,8 @@ def test_a_non_finite_measurement_stops_at_the_zero_volt_code(build):
 
 def test_a_cpu_fault_drives_the_zero_volt_code(build):
     with _emulation(build) as emu:
-        try:
-            res = board.run_serial(emu.port, "agdi", "square", 0.2, 0.02, 100000, commands=["crash"])
-            record = emu.stop()
-        finally:
-            emu.cleanup()
+        res = board.run_serial(emu.port, "agdi", "square", 0.2, 0.02, 100000, commands=["crash"])
+        record = emu.stop()
     assert res.fault is not None and res.end is None
     ipsr, cfsr, pc, zero = res.fault
     assert ipsr == 6 and cfsr & (1 << 16) and zero == ZERO     # UsageFault, UNDEFINSTR
@@ -258,10 +237,7 @@ def test_runtime_gains_image_runs_the_p_functions_and_takes_gain_commands(build)
     for name, image, gains in (("baked", board.EMU_IMAGE, None), ("p", "lfjc_stm32f4_emu_gains", None),
                                ("changed", "lfjc_stm32f4_emu_gains", {0: 5000.0})):
         with _emulation(build, image) as emu:
-            try:
-                runs[name] = board.run_serial(emu.port, "lqr", "square", 0.5, 0.02, 1500, gains=gains)
-            finally:
-                emu.cleanup()
+            runs[name] = board.run_serial(emu.port, "lqr", "square", 0.5, 0.02, 1500, gains=gains)
         assert runs[name].end["exit_code"] == 0 and len(runs[name].rows) == 1500
     assert runs["p"].hello.runtime_gains and not runs["baked"].hello.runtime_gains
     base, p, changed = (_itae(runs[n]) for n in ("baked", "p", "changed"))
@@ -271,31 +247,28 @@ def test_runtime_gains_image_runs_the_p_functions_and_takes_gain_commands(build)
 
 def test_commands_with_bad_values_are_refused(build):
     with _emulation(build) as emu:
-        try:
-            with board.Link(emu.port) as link:
-                h = link.hello()
-                api = (GENERATED_DIR / "single" / "lfjc_api.h").read_text()
-                assert (h.io, h.sample_rate_hz, h.zero_code, h.real_size) == ("emu", 1000, ZERO, 4)
-                assert f'"{h.config_sha256}"' in api
-                for bad in ("ref square nan 0.02", "ref square 0.2 -1", "ref triangle 1 1", "start 1",
-                            "start 1e99", "ctrl pid", "stop", "gain 0 1"):
-                    with pytest.raises(board.BoardError, match="refused"):
-                        link.command(bad)
-                link.command("ref sine 0.5 0.01")
-                # the braking zone needs room at rest: a reference beyond the limit is refused
-                assert h.braking_margin == 1.5 and (h.rms_limit_v, h.rms_window_s) == (6.0, 10.0)
-                link.command("ctrl lqr")
-                link.command("ref square 0.2 0.31")
-                with pytest.raises(board.BoardError, match="position limit"):
-                    link.command("start 10")
-                for bad in ("host_timeout 5", "host_timeout 2.5", "host_timeout 1e6"):
-                    with pytest.raises(board.BoardError, match="refused"):
-                        link.command(bad)
-                link.command("host_timeout 100")
-                assert link.hello().host_timeout_ms == link.status()["host_timeout_ms"] == 100
-                assert link.status()["state"] == "idle"
-        finally:
-            emu.cleanup()
+        with board.Link(emu.port) as link:
+            h = link.hello()
+            api = (GENERATED_DIR / "single" / "lfjc_api.h").read_text()
+            assert (h.io, h.sample_rate_hz, h.zero_code, h.real_size) == ("emu", 1000, ZERO, 4)
+            assert f'"{h.config_sha256}"' in api
+            for bad in ("ref square nan 0.02", "ref square 0.2 -1", "ref triangle 1 1", "start 1",
+                        "start 1e99", "ctrl pid", "stop", "gain 0 1"):
+                with pytest.raises(board.BoardError, match="refused"):
+                    link.command(bad)
+            link.command("ref sine 0.5 0.01")
+            # the braking zone needs room at rest: a reference beyond the limit is refused
+            assert h.braking_margin == 1.5 and (h.rms_limit_v, h.rms_window_s) == (6.0, 10.0)
+            link.command("ctrl lqr")
+            link.command("ref square 0.2 0.31")
+            with pytest.raises(board.BoardError, match="position limit"):
+                link.command("start 10")
+            for bad in ("host_timeout 5", "host_timeout 2.5", "host_timeout 1e6"):
+                with pytest.raises(board.BoardError, match="refused"):
+                    link.command(bad)
+            link.command("host_timeout 100")
+            assert link.hello().host_timeout_ms == link.status()["host_timeout_ms"] == 100
+            assert link.status()["state"] == "idle"
 
 
 def test_flash_without_a_probe_prints_the_openocd_command(build, monkeypatch, capsys):
@@ -375,12 +348,9 @@ def _law_runs(build, image, laws):
     returns ``{law: SerialRun}`` and ``{law: output codes the cart received}``."""
     runs = {}
     with _emulation(build, image) as emu:
-        try:
-            for law in laws:
-                runs[law] = board.run_serial(emu.port, law, "square", 2.0, 0.02, N_LAW)
-            record = emu.stop()
-        finally:
-            emu.cleanup()
+        for law in laws:
+            runs[law] = board.run_serial(emu.port, law, "square", 2.0, 0.02, N_LAW)
+        record = emu.stop()
     writes = record["writes"]
     opens = [i for i, (_, _, flags) in enumerate(writes) if flags & board.CART_OUT_OPEN]
     assert len(opens) == len(laws), opens
@@ -422,21 +392,18 @@ def test_the_board_reports_every_law_and_refuses_any_other(build):
     from lfjc.derive import CONTROLLERS
     for image in EMU_IMAGES.values():
         with _emulation(build, image) as emu:
-            try:
-                with board.Link(emu.port) as link:
-                    h = link.hello()
-                    assert sorted(h.controllers) == sorted(CONTROLLERS), (image, h.controllers)
-                    assert h.ndiag_max == max(len(board.diag_names(c)) for c in CONTROLLERS)
-                    for bad in ("ctrl pid", "ctrl LQI", "ctrl lqi2", "start 10"):
-                        with pytest.raises(board.BoardError, match="refused"):
-                            link.command(bad)
-                    if h.runtime_gains:
-                        with pytest.raises(board.BoardError, match="refused"):
-                            link.command("gain 0 1")     # no law chosen: no gains to set
-                    assert link.command("ctrl lqi") == b"ctrl lqi"
-                record = emu.stop()
-            finally:
-                emu.cleanup()
+            with board.Link(emu.port) as link:
+                h = link.hello()
+                assert sorted(h.controllers) == sorted(CONTROLLERS), (image, h.controllers)
+                assert h.ndiag_max == max(len(board.diag_names(c)) for c in CONTROLLERS)
+                for bad in ("ctrl pid", "ctrl LQI", "ctrl lqi2", "start 10"):
+                    with pytest.raises(board.BoardError, match="refused"):
+                        link.command(bad)
+                if h.runtime_gains:
+                    with pytest.raises(board.BoardError, match="refused"):
+                        link.command("gain 0 1")     # no law chosen: no gains to set
+                assert link.command("ctrl lqi") == b"ctrl lqi"
+            record = emu.stop()
         assert record["writes"] == [], image
 
 

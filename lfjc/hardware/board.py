@@ -837,7 +837,7 @@ class Emulation:
         return self
 
     def __exit__(self, *exc):
-        self.close()
+        self.cleanup()
 
     def close(self):
         for p in (self.qemu, self.cart):
@@ -871,6 +871,7 @@ class Emulation:
         return json.loads(self.record.read_text()) if self.record.exists() else {"writes": []}
 
     def cleanup(self):
+        """close() and remove the emulation's temporary files (what leaving ``with`` does)."""
         self.close()
         self._tmp.cleanup()
 
@@ -899,11 +900,8 @@ def report(duration: float = 10.0, build_dir: Path | None = None) -> str:
     lines.append("run (agdi, emulation)   interrupts  missed  worst: ISR  entry->output  agdi_step  "
                  "cart wait   [instructions]")
     for ref, freq in (("square", 0.2), ("sine", 0.2)):
-        emu = Emulation(build / f"{EMU_IMAGE}.elf", build_dir=build)
-        try:
+        with Emulation(build / f"{EMU_IMAGE}.elf", build_dir=build) as emu:
             res = run_serial(emu.port, "agdi", ref, freq, 0.02, n, timeout=30)
-        finally:
-            emu.cleanup()
         e, h = res.end, res.hello
         lines.append(f"{ref:<6} {n:6d} samples     {e['interrupts']:6d}  {e['missed']:6d}  "
                      f"{stamps_to(h, e['worst_isr']):10d}  {stamps_to(h, e['worst_output']):13d}  "
