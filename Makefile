@@ -21,6 +21,11 @@ $(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q -e '.[test]' -c constraints.txt
+	# FMPy validates and simulates the exported FMUs (tests/test_export_fmu.py). Its declared
+	# dependencies also pull a cmake wheel (which would shadow the system cmake in the venv)
+	# and Jupyter's nbformat, neither used by validate_fmu or simulate_fmu: install it with
+	# only what those import.
+	$(BIN)/python -m pip install -q --no-deps -c constraints.txt fmpy attrs lxml lark
 	touch $@
 
 demo: $(STAMP)

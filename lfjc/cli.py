@@ -511,7 +511,7 @@ def _owned_tree(out, kind: str, config=None) -> list[str]:
                 raise ValueError
             owned = set(meta["files"])
         else:
-            owned = {f["file"] for f in meta["functions"]}
+            owned = {f["file"] for f in meta["functions"]} | set(meta.get("files", []))
         if not all(isinstance(f, str) for f in owned):
             raise ValueError
     except (OSError, ValueError, KeyError, TypeError, AttributeError):
@@ -589,10 +589,22 @@ def cmd_export(args) -> int:
     _not_into_package(out)
     keep = _owned_tree(out, "export", args.config)
     _check_out_dir(out)
-    files = export_tree(cfg, args.controllers)
+    from lfjc.codegen.fmu import FmuBuildError, platform_dir
+    if args.fmu and platform_dir() is None:
+        print(f"lfjc export: FMI 2.0 names no binary directory for this platform: the FMUs hold "
+              f"their sources only (an importer compiles them)", file=sys.stderr)
+    try:
+        files = export_tree(cfg, args.controllers, fmu=args.fmu, mex=args.mex)
+    except FmuBuildError as exc:
+        raise UsageError(f"--fmu: the C compiler failed on the FMU's sources: {str(exc).splitlines()[0]}") from None
     _refuse_replacing(files, keep, out)
     write_tree(files, out, keep=keep)
-    print(f"lfjc export: wrote {len(files) - 1} CasADi Functions and index.json to {out}")
+    n_fn = sum(1 for f in files if f.endswith(".casadi"))
+    laws = ",".join(args.controllers)
+    extras = ([f"the FMI 2.0 co-simulation FMUs of {laws}"] if args.fmu else []) + \
+             ([f"mex/ (the MEX functions of {laws}: run build_mex in MATLAB or Octave)"] if args.mex else [])
+    print(f"lfjc export: wrote {n_fn} CasADi Functions, " + "".join(e + ", " for e in extras)
+          + f"and index.json to {out}")
     return 0
 
 
@@ -1044,11 +1056,15 @@ def cmd_identify(args) -> int:
         friction = cfg.twin.coulomb_c > 0 or cfg.twin.coulomb_jc > 0
     if friction and (cfg.twin.coulomb_c == 0 or cfg.twin.coulomb_jc == 0):
         cfg = cfg.replace("twin", coulomb_c=cfg.twin.coulomb_c or 0.1, coulomb_jc=cfg.twin.coulomb_jc or 0.1)
+    progress = None if args.verbose else _identify_progress(args.max_iter)
     try:
         ident = identify(cfg, log, friction=friction, interval=args.interval, max_iter=args.max_iter,
-                         verbose=args.verbose)
+                         verbose=args.verbose, progress=progress)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
+    finally:
+        if progress is not None:
+            sys.stderr.write("\n")
     if not ident.success:
         if args.verbose:
             print(ident.report())
@@ -1178,6 +1194,22 @@ def _bound_spec(text):
     if not (math.isfinite(lo) and math.isfinite(hi)):
         raise argparse.ArgumentTypeError(f"--bound {name}: bounds must be finite, got {text!r}")
     return name.strip(), (lo, hi)
+
+
+def _identify_progress(max_iter: int):
+    """``lfjc identify``'s progress on a terminal's stderr: one line, rewritten after every
+    IPOPT iteration and ended when the fit ends; nothing when stderr is not a terminal (logs,
+    pipes and the one-line error promise untouched)."""
+    import time
+    if not sys.stderr.isatty():
+        return None
+    t0 = time.monotonic()
+
+    def report(k: int, cost: float) -> None:
+        sys.stderr.write(f"\rlfjc identify: iteration {k} of at most {max_iter}, cost {cost:.6g}, "
+                         f"{time.monotonic() - t0:.0f} s\033[K")
+        sys.stderr.flush()
+    return report
 
 
 def _tune_progress(k: int, cost: float, best: float) -> None:
@@ -1622,6 +1654,12 @@ def build_parser() -> argparse.ArgumentParser:
     ex.add_argument("--out", required=True, help="directory to (re)write")
     ex.add_argument("--controllers", type=_controller_list, default=CONTROLLERS,
                     help=f"comma-separated subset of {','.join(CONTROLLERS)} (default all)")
+    ex.add_argument("--fmu", action="store_true",
+                    help="also write lfjc_<law>.fmu: each law as an FMI 2.0 co-simulation FMU (sources and "
+                         "a binary for this platform; Simulink's FMU Import block, OpenModelica, FMPy)")
+    ex.add_argument("--mex", action="store_true",
+                    help="also write mex/: each law as a MEX function [u, state] = lfjc_<law>(y, ref, state) "
+                         "for MATLAB and Octave (build_mex.m compiles them)")
     ex.set_defaults(func=cmd_export)
 
     pc = sub.add_parser("paper-conditions", help="the paper's ordering searched over prefilter, deviation, "

@@ -140,3 +140,37 @@ def test_the_output_path_is_checked_before_the_fit(clean_log, tmp_path, capsys, 
     assert main(["identify", str(path), "--out", target]) == 2
     _one_error_line(capsys)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["DIR"]
+
+
+@pytest.mark.slow
+def test_progress_is_reported_after_every_iteration_and_on_a_terminal_only(cfg, clean_log, tmp_path):
+    import os
+    import pty
+    import subprocess
+    import sys
+    path, _ = clean_log
+    seen = []
+    ident = identify(cfg, read_log(path), progress=lambda k, cost: seen.append((k, cost)))
+    assert [k for k, _ in seen] == list(range(ident.iterations + 1))  # iteration 0: the start
+    assert seen[-1][1] < seen[0][1]
+    # on a terminal: one line rewritten in place; through a pipe: nothing on stderr
+    cmd = [sys.executable, "-m", "lfjc.cli", "identify", str(path), "--save-config"]
+    master, slave = pty.openpty()
+    p = subprocess.run(cmd + [str(tmp_path / "a.toml")], stdout=subprocess.DEVNULL, stderr=slave, timeout=300)
+    os.close(slave)
+    tty = b""
+    while True:
+        try:
+            chunk = os.read(master, 65536)
+        except OSError:
+            break
+        if not chunk:
+            break
+        tty += chunk
+    os.close(master)
+    assert p.returncode == 0
+    text = tty.decode().replace("\r\n", "\n")  # the terminal's line end
+    assert text.count("\n") == 1 and text.endswith("\n") and text.count("\r") == ident.iterations + 1, text
+    assert f"iteration {ident.iterations} of at most 100" in text
+    piped = subprocess.run(cmd + [str(tmp_path / "b.toml")], capture_output=True, text=True, timeout=300)
+    assert piped.returncode == 0 and piped.stderr == ""

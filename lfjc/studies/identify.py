@@ -31,6 +31,7 @@ import casadi as ca
 import numpy as np
 
 from lfjc.core.atomic import write_text_atomic
+from lfjc.core.ipopt import IterationCallback
 from lfjc.io.logs import LogError
 from lfjc.model import PARAM_NAMES
 from lfjc.sim.twin import N_THETA, TWIN_PARAM_NAMES, twin_plant_step
@@ -167,12 +168,23 @@ def _base_theta(cfg) -> np.ndarray:
     return theta
 
 
+class _Progress(IterationCallback):
+    def __init__(self, nx, ng, report):
+        self.report = report
+        IterationCallback.__init__(self, nx, ng, "lfjc_identify_progress")
+
+    def iteration(self, d):
+        self.report(self.k, float(d["f"]))
+
+
 def identify(cfg, log: Log, friction: bool = False, interval: int = 50, max_iter: int = 100,
-             verbose: bool = False) -> Identified:
+             verbose: bool = False, progress=None) -> Identified:
     """Fit the parameters to ``log`` starting from the config's values (see module docstring).
 
     ``friction``: also fit the Coulomb forces (the twin's smooth-sign model, with the
     config's ``[twin].coulomb_velocity``). ``interval``: samples per shooting interval.
+    ``progress(k, cost)`` is called after every IPOPT iteration ``k`` (cost: half the sum of
+    squared residuals in encoder counts).
     """
     t0 = time.perf_counter()
     names = FIT_PARAMS + (FRICTION_PARAMS if friction else ())
@@ -226,6 +238,8 @@ def identify(cfg, log: Log, friction: bool = False, interval: int = 50, max_iter
     opts = {"ipopt.max_iter": max_iter, "ipopt.tol": 1e-10, "ipopt.acceptable_tol": 1e-8,
             "ipopt.print_level": 5 if verbose else 0, "print_time": verbose,
             "ipopt.sb": "yes", "show_eval_warnings": verbose}
+    if progress is not None:
+        opts["iteration_callback"] = _Progress(w.numel(), g.numel(), progress)
     solver = ca.nlpsol("identify", "ipopt", nlp, opts)
 
     # Initial nodes: measured positions and their smoothed finite-difference velocities.

@@ -55,6 +55,7 @@ import casadi as ca
 import numpy as np
 
 from lfjc.core.config import derived_keys
+from lfjc.core.ipopt import IterationCallback
 from lfjc.derive import LABELS, ControllerLaw, build_controller
 from lfjc.sim.diffsim import PATHS, DiffSim, spectral_radius
 from lfjc.model import PARAM_NAMES, linearize, param_vector
@@ -336,51 +337,25 @@ class _ObjectiveGradient(ca.Callback):
         return [ca.DM(self.obj.gradient(arg[0])).T]
 
 
-class BestIterate(ca.Callback):
+class BestIterate(IterationCallback):
     """IPOPT iteration callback keeping the lowest-cost iterate whose constraints hold
     (``feasible(g)``); it starts from ``y0`` with cost ``f0`` (``inf`` when the start is not
     feasible). Used by :func:`tune` and :func:`lfjc.studies.robust_tune.robust_tune`."""
 
     def __init__(self, nx, ng, feasible, y0, f0, name="lfjc_tune_best"):
-        ca.Callback.__init__(self)
-        self.nx, self.ng, self.feasible = nx, ng, feasible
+        self.feasible = feasible
         self.y, self.f = np.array(y0, float), float(f0)
-        self.k = -1
-        self.construct(name, {})
-
-    def get_n_in(self):
-        return ca.nlpsol_n_out()
-
-    def get_n_out(self):
-        return 1
-
-    def get_name_in(self, i):
-        return ca.nlpsol_out(i)
-
-    def get_name_out(self, i):
-        return "ret"
-
-    def get_sparsity_in(self, i):
-        n = ca.nlpsol_out(i)
-        if n == "f":
-            return ca.Sparsity.scalar()
-        if n in ("x", "lam_x"):
-            return ca.Sparsity.dense(self.nx)
-        if n in ("g", "lam_g"):
-            return ca.Sparsity.dense(self.ng)
-        return ca.Sparsity(0, 0)
+        self.progress = None  # progress(k, cost, best_cost) after every IPOPT iteration
+        IterationCallback.__init__(self, nx, ng, name)
 
     def offer(self, y, f, g):
         if math.isfinite(f) and f < self.f and self.feasible(g):
             self.y, self.f = np.array(y, float), f
 
-    def eval(self, arg):
-        d = dict(zip(ca.nlpsol_out(), arg))
+    def iteration(self, d):
         self.offer(np.array(d["x"]).ravel(), float(d["f"]), np.array(d["g"]).ravel())
-        self.k += 1
-        if getattr(self, "progress", None) is not None:
+        if self.progress is not None:
             self.progress(self.k, float(d["f"]), self.f)
-        return [0]
 
 
 def _mix(out, w_xc):
