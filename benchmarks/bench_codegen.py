@@ -139,9 +139,11 @@ def edit_to_compiled(work: Path, gain: float, in_process: bool = False) -> dict:
     t3 = time.perf_counter()
     if dx > 1e-9 or du > 1e-9:
         raise SystemExit(f"smoke test failed: max |dx| {dx:.3g}, max |du| {du:.3g}")
-    t4 = time.perf_counter()
-    compile_tree(run / "gen", run / "full.so", OPT, cache=False)
-    full = time.perf_counter() - t4
+    full = float("nan")
+    if not in_process:  # the full rebuild does not depend on how the tree was regenerated
+        t4 = time.perf_counter()
+        compile_tree(run / "gen", run / "full.so", OPT, cache=False)
+        full = time.perf_counter() - t4
     return {"regenerate_s": t1 - t0, "compile_s": t2 - t1, "edit_to_compiled_s": t2 - t0,
             "smoke_s": t3 - t2, "edit_to_verified_s": t3 - t0, "max_dx": dx,
             "full_rebuild_s": full, "regenerate_cpu_s": c1 - c0, "compile_cpu_s": c2 - c1}

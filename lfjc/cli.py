@@ -963,7 +963,8 @@ def cmd_rig(args) -> int:
     if out_dir is not None:
         out_dir.mkdir(exist_ok=True)
     if args.rig_command == "check":
-        extra = ["--pulse-volts", repr(args.pulse_volts)] if args.pulse_volts is not None else []
+        extra = (["--pulse-volts", repr(args.pulse_volts)] if args.pulse_volts is not None else []) + \
+            (["--gain-tolerance", repr(args.gain_tolerance)] if args.gain_tolerance is not None else [])
         rc, report, err = rig.check(cfg, out, args.board, args.harness, extra)
     else:
         rc, report, err = rig.home(cfg, out, args.board, args.harness, args.half_travel)
@@ -1625,7 +1626,11 @@ def build_parser() -> argparse.ArgumentParser:
         q.add_argument("--harness", help="harness binary (default: build/fw/lfjc_fw)")
         if name == "check":
             q.add_argument("--pulse-volts", type=_positive_float("--pulse-volts"),
-                           help="V of the test pulse (default 0.5, at most 2)")
+                           help="V of the test pulse (default 1, at most 2); a second pulse of twice it "
+                                "measures the amplifier gain with friction left out")
+            q.add_argument("--gain-tolerance", type=_positive_float("--gain-tolerance"),
+                           help="largest |measured / configured amplifier gain - 1| passed (default 0.2, "
+                                "0.05 to 0.9)")
         else:
             q.add_argument("--method", choices=("centre", "end-stop"), default="centre",
                            help="carts held at the centre (default), or the cart driven slowly to the -x end stop")

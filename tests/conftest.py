@@ -137,13 +137,44 @@ def _lfjc(*args, cwd=None, timeout=900):
     return p
 
 
+class _once:
+    """Do a build once for the whole run, also when pytest-xdist runs the suite in several
+    worker processes: the first to take the lock builds and leaves a stamp, the others wait
+    and find it. ``where`` is shared by the workers (the parent of the session's base
+    temporary directory under xdist)."""
+
+    def __init__(self, where: Path, name: str):
+        self.lock, self.stamp = where / f".{name}.lock", where / f".{name}.done"
+
+    def __enter__(self):
+        import fcntl
+        self.lock.parent.mkdir(parents=True, exist_ok=True)
+        self.fh = open(self.lock, "w")
+        fcntl.flock(self.fh, fcntl.LOCK_EX)
+        return self.stamp.exists()
+
+    def __exit__(self, kind, exc, tb):
+        if kind is None:
+            self.stamp.touch()
+        self.fh.close()  # releases the lock
+        return False
+
+
+def _shared_dir(tmp_path_factory) -> Path:
+    base = tmp_path_factory.getbasetemp()
+    return base.parent / "shared" if os.environ.get("PYTEST_XDIST_WORKER") else base / "shared"
+
+
 @pytest.fixture(scope="session")
 def project_root(tmp_path_factory):
     """A project written by ``lfjc init`` in a temporary directory, nothing built yet; the
     fixtures below build into its ``build/`` (where ``lfjc build``, ``lfjc pil`` and
-    ``lfjc flash`` run in it would build)."""
-    root = tmp_path_factory.mktemp("project") / "proj"
-    _lfjc("init", str(root))
+    ``lfjc flash`` run in it would build). One for the run, shared by xdist's workers."""
+    shared = _shared_dir(tmp_path_factory)
+    root = shared / "proj"
+    with _once(shared, "init") as done:
+        if not done:
+            _lfjc("init", str(root))
     return root
 
 
@@ -153,8 +184,9 @@ def built_project(project_root):
     (``build/fw/lfjc_fw``) once per session: tests that run ``lfjc run`` as a user would run
     it there (``cwd=built_project``) and never write into the checkout."""
     _need("cmake", "gcc")
-    if not (project_root / "build" / "fw" / "lfjc_fw").is_file():
-        _lfjc("build", cwd=project_root)
+    with _once(project_root.parent, "build") as done:
+        if not done:
+            _lfjc("build", cwd=project_root)
     assert (project_root / "build" / "fw" / "lfjc_fw").is_file()
     return project_root
 
@@ -181,7 +213,8 @@ def stm32_images(project_root):
     why = board.missing_tools(board.TOOLS)
     if why:
         pytest.skip(why)
-    return board.build_images(project_root / "build" / "stm32f4", project_root / "generated_c")
+    with _once(project_root.parent, "stm32"):
+        return board.build_images(project_root / "build" / "stm32f4", project_root / "generated_c")
 
 
 @pytest.fixture(scope="session")
@@ -192,4 +225,5 @@ def pil_images(project_root):
     why = pil.missing_tools()
     if why:
         pytest.skip(why)
-    return pil.build_images(project_root / "build" / "mcu", project_root / "generated_c")
+    with _once(project_root.parent, "pil"):
+        return pil.build_images(project_root / "build" / "mcu", project_root / "generated_c")

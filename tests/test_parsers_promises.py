@@ -137,7 +137,7 @@ def test_a_line_feed_in_a_path_and_a_long_number_stay_on_one_line(tmp_path, caps
     f.write_text(DEFAULT_CONFIG.read_text().replace("K_s = 363.0", "K_s = " + _huge_int(400), 1))
     main(SIM + ["--config", str(f), "--log", str(tmp_path / "o.csv")])
     line = _error_line(capsys)
-    assert "[plant].K_s: beyond the double range" in line and "..." in line and len(line) < 300, line
+    assert "[plant].K_s: beyond the double range" in line and "..." in line and len(line) < 2 * MAX_TOKEN + 100, line
 
 
 # --- the corpus's tracebacks, one by one ----------------------------------------------------

@@ -117,7 +117,9 @@ def test_rig_check_passes_on_a_correct_rig(double, tmp_path, capsys):
     report = json.loads(out.read_text())
     assert report["ok"] and report["watchdog_expired"] and report["last_voltage"] == 0
     assert abs(report["scale_ratio"] - 1) < 0.05
-    assert {c["name"] for c in report["checks"]} == {"at_rest", "signs", "cart_scale", "joint_follows", "watchdog"}
+    assert {c["name"] for c in report["checks"]} == {"at_rest", "signs", "cart_scale", "amplifier_gain",
+                                                     "joint_follows", "watchdog"}
+    assert abs(report["gain_ratio"] - 1) < 0.01 and report["gain_pulse_volts"] == [1.0, 2.0]
 
 
 @needs_build
@@ -131,10 +133,39 @@ def test_rig_check_catches_each_misconfiguration(double, tmp_path, capsys, monke
     out = tmp_path / "report.json"
     rc = main(["rig", "check", "--out", str(out), "--harness", str(double)])
     err = capsys.readouterr().err
+    # an encoder scale also scales the measured gain (the gain check names the scale too)
+    expected = [check, "amplifier_gain"] if check == "cart_scale" else [check]
     assert rc == rig.CHECK_FAILED
-    assert f"rig check failed ({check})" in err
+    assert f"rig check failed ({', '.join(expected)})" in err
     report = json.loads(out.read_text())
-    assert not report["ok"] and [c["name"] for c in report["checks"] if not c["ok"]] == [check]
+    assert not report["ok"] and [c["name"] for c in report["checks"] if not c["ok"]] == expected
+
+
+@needs_build
+@pytest.mark.parametrize("coulomb", ["0.5:0.25", "1.0:0.5"])
+@pytest.mark.parametrize("gain, passes", [(1.0, True), (3.0, False), (0.5, False)])
+@pytest.mark.slow
+def test_rig_check_catches_the_amplifier_gain_switch_with_coulomb_friction(double, tmp_path, capsys,
+                                                                           monkeypatch, coulomb, gain, passes):
+    """A VoltPAQ's gain switch at x3 (or x0.5) against [rig].amplifier_gain = 1, on a cart with
+    0.5-1 N of Coulomb friction: the friction-free single-pulse ratio cannot tell (it passes
+    x3 within its factor 3 and fails a correct rig), the two-pulse difference can."""
+    monkeypatch.setenv("LFJC_HIL_TEST_DOUBLE_RIG", f"coulomb={coulomb},amp_gain={gain}")
+    out = tmp_path / "report.json"
+    rc = main(["rig", "check", "--out", str(out), "--harness", str(double)])
+    err = capsys.readouterr().err
+    report = json.loads(out.read_text())
+    failed = [c["name"] for c in report["checks"] if not c["ok"]]
+    if passes:
+        assert rc == 0 and report["ok"], err
+        assert abs(report["gain_ratio"] - 1) < 0.1, report["gain_ratio"]
+    else:
+        # refused by the gain, or (x0.5 against 1 N: 0.86 N of motor force) by a cart that
+        # friction holds still, which the motion check names with the gain among its causes
+        assert rc == rig.CHECK_FAILED and failed in (["amplifier_gain"], ["motion"]), (failed, report.get("gain_ratio"))
+        assert f"rig check failed ({', '.join(failed)})" in err
+        if failed == ["motion"]:
+            assert gain == 0.5 and coulomb == "1.0:0.5"
 
 
 @needs_build

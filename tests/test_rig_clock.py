@@ -128,7 +128,8 @@ def test_io_mode_is_checked(default_text):
 
 
 @needs_build
-@pytest.mark.parametrize("wiring, failed", [("", None), ("motor_sign=-1", "motor_sign"), ("scale=0.25", "cart_scale")])
+@pytest.mark.parametrize("wiring, failed", [("", None), ("motor_sign=-1", ["motor_sign"]),
+                                            ("scale=0.25", ["cart_scale", "amplifier_gain"])])
 @pytest.mark.slow
 def test_rig_check_on_the_board_clock(double, tmp_path, default_text, capsys, monkeypatch, wiring, failed):  # noqa: F811
     """The bring-up check runs in board_clocked mode too (its host pacing locks to the
@@ -141,7 +142,7 @@ def test_rig_check_on_the_board_clock(double, tmp_path, default_text, capsys, mo
     rc = main(["rig", "check", "--config", str(cfg_path), "--out", str(tmp_path), "--harness", str(double)])
     report = json.loads((tmp_path / "rig_check.json").read_text())
     assert report["io_mode"] == "board_clocked" and report["last_voltage"] == 0
-    assert [c["name"] for c in report["checks"] if not c["ok"]] == ([failed] if failed else [])
+    assert [c["name"] for c in report["checks"] if not c["ok"]] == (failed or [])
     assert rc == (0 if failed is None else 30)
     calls = [ln.split()[0] for ln in trace.read_text().splitlines() if not ln.startswith("#")]
     assert "hil_task_read_write" in calls and "hil_read_encoder" not in calls

@@ -47,7 +47,7 @@ void cli_usage(void)
            "               [--stop-with-parent PID] (stop when the process PID that started us ends)\n"
            "       lfjc_fw --check --daq quanser [--rig PROFILE] --report REPORT.json\n"
            "               [--pulse-volts V] [--pulse-duration S] [--max-displacement M]\n"
-           "               [--scale-tolerance F]\n"
+           "               [--scale-tolerance F] [--gain-tolerance F]\n"
            "       lfjc_fw --home --daq quanser [--rig PROFILE] --report CENTRE.json\n"
            "               [--home-method {centre,end_stop}] [--half-travel M] [--home-volts V]\n"
            "fault kinds: sensor-nan, sensor-stuck, sensor-jump, read-error, write-error,\n"
@@ -190,10 +190,11 @@ int cli_parse(int argc, char **argv, fw_options *o, char *err, size_t errlen)
     o->frequency_hz = LFJC_REF_FREQUENCY;
     o->amplitude_m = LFJC_REF_AMPLITUDE;
     o->fault.kind = DAQ_FAULT_NONE;
-    o->pulse_volts = 0.5;
+    o->pulse_volts = 1.0;
     o->pulse_s = 0.2;
     o->max_displacement_m = 0.05;
     o->scale_tolerance = 3.0;
+    o->gain_tolerance = 0.2;
     o->half_travel_m = 0.0; /* required with end_stop: measured on the rig */
     o->home_volts = 0.6;
     o->max_consecutive_overruns = FW_DEFAULT_MAX_CONSECUTIVE_OVERRUNS;
@@ -287,6 +288,10 @@ int cli_parse(int argc, char **argv, fw_options *o, char *err, size_t errlen)
         } else if (strcmp(a, "--scale-tolerance") == 0) {
             if (take_in_range("--scale-tolerance", v, 1.1, 10.0, "a factor", "",
                               &o->scale_tolerance, err, errlen) != 0)
+                return -1;
+        } else if (strcmp(a, "--gain-tolerance") == 0) {
+            if (take_in_range("--gain-tolerance", v, 0.05, 0.9, "a fraction", "",
+                              &o->gain_tolerance, err, errlen) != 0)
                 return -1;
         } else if (strcmp(a, "--home-method") == 0) {
             if (take_choice("--home-method", v, "centre", "end_stop", &o->home_end_stop, err, errlen) != 0)

@@ -37,10 +37,11 @@ typedef struct {
     const char *rig_path;   /* --rig FILE: wiring, I/O mode, calibration; NULL: defaults */
     int mode;               /* FW_MODE_RUN | FW_MODE_CHECK (--check) | FW_MODE_HOME (--home) */
     const char *report_path; /* --report FILE.json (check, home) */
-    double pulse_volts;     /* --pulse-volts, default 0.5 */
+    double pulse_volts;     /* --pulse-volts, default 1 (the gain pulse is twice it) */
     double pulse_s;         /* --pulse-duration, default 0.2 */
     double max_displacement_m; /* --max-displacement, default 0.05 */
     double scale_tolerance; /* --scale-tolerance, default 3 */
+    double gain_tolerance;  /* --gain-tolerance, default 0.2: |gain ratio - 1| allowed */
     int home_end_stop;      /* --home-method end_stop (default centre) */
     double half_travel_m;   /* --half-travel: end stop to centre, m (required with end_stop) */
     double home_volts;      /* --home-volts: drive towards the end stop, V (default 0.6) */

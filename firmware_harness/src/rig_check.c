@@ -325,21 +325,37 @@ static int check(const fw_options *o, const daq_ops *ops, const rig_profile *rig
     char detail[512], err[512];
     int32_t rest_lo[2], rest_hi[2], c0[2], c1[2], cw0[2], cw1[2];
     double model[2], model_wd_held[2], model_wd_expired[2], meas[2], wd_meas = 0.0;
-    double scale_ratio = NAN, joint_ratio = NAN;
-    long k = 0, j, pulse_ran = 0, k_wd = 0;
+    double scale_ratio = NAN, joint_ratio = NAN, gain_ratio = NAN;
+    double gain_meas[2] = {NAN, NAN}, gain_model[2] = {NAN, NAN}, gain_window_s = 0.0;
+    const double gain_volts = 2.0 * o->pulse_volts;
+    long k = 0, j, pulse_ran = 0, pulse2_ran = 0, k_wd = 0;
+    /* the cart's displacement during each pulse, per sample (m): the gain estimate compares
+     * the two pulses over their common length */
+    double *traj1 = malloc((size_t)(n_pulse + 1) * sizeof *traj1);
+    double *traj2 = malloc((size_t)(n_pulse + 1) * sizeof *traj2);
     membuf m;
-    char sr[32], jr[32];
+    char sr[32], jr[32], gr[32], g0[32], g1[32], g2[32], g3[32];
 
     memset(&io, 0, sizeof io);
     io.ops = ops;
     io.first_refused = -1;
+    if (traj1 == NULL || traj2 == NULL) {
+        free(traj1);
+        free(traj2);
+        fprintf(stderr, "lfjc_fw: --check: out of memory\n");
+        return 4;
+    }
     if (open_board(o, ops, rig, &io.h, detail, sizeof detail) != 0) {
+        free(traj1);
+        free(traj2);
         fprintf(stderr, "lfjc_fw: --check: cannot open the DAQ: %s\n", detail);
         return 4;
     }
     if ((rc = ops->watchdog_arm(io.h, wd_timeout, 0.0)) != 0) {
         ops->describe_error(io.h, rc, detail, sizeof detail);
         ops->close(io.h);
+        free(traj1);
+        free(traj2);
         fprintf(stderr, "lfjc_fw: --check: watchdog: %s\n", detail);
         return 19;
     }
@@ -361,7 +377,7 @@ static int check(const fw_options *o, const daq_ops *ops, const rig_profile *rig
     for (j = 0; j < n_pulse && !failed_io; j++, k++) {
         if (cycle(&io, o->pulse_volts, 1, 0, k) != 0)
             failed_io = 1;
-        pulse_ran++;
+        traj1[pulse_ran++] = (double)(io.counts[0] - c0[0]) * K;
         if (fabs((double)(io.counts[0] - c0[0]) * K) > o->max_displacement_m ||
             fabs((double)(io.counts[1] - c0[1]) * K) > o->max_displacement_m) {
             aborted = 1;
@@ -374,6 +390,23 @@ static int check(const fw_options *o, const daq_ops *ops, const rig_profile *rig
             failed_io = 1;
     c1[0] = io.counts[0];
     c1[1] = io.counts[1];
+    /* 3b. A second pulse at twice the voltage, as long as the first, then 0 V until the
+     * carts settle: while a cart moves one way its Coulomb friction is a constant force, so
+     * the difference of the two pulses' displacements is the friction-free plant's to that
+     * of twice the voltage minus once: the amplifier gain, with friction left out. */
+    for (j = 0; j < pulse_ran && !failed_io; j++, k++) {
+        if (cycle(&io, gain_volts, 1, 0, k) != 0)
+            failed_io = 1;
+        traj2[pulse2_ran++] = (double)(io.counts[0] - c1[0]) * K;
+        if (fabs((double)(io.counts[0] - c1[0]) * K) > o->max_displacement_m ||
+            fabs((double)(io.counts[1] - c1[1]) * K) > o->max_displacement_m) {
+            aborted = 1;
+            break;
+        }
+    }
+    for (j = 0; j < n_settle && !failed_io; j++, k++)
+        if (cycle(&io, 0.0, 1, 0, k) != 0)
+            failed_io = 1;
     /* 4. Watchdog: the pulse voltage held, reloads withheld for RC_WD_WAIT_PERIODS
      * timeouts; then one reload must report the expiry, and the motion over the phase
      * tells whether the output went to its 0 V expiration state. */
@@ -412,6 +445,8 @@ static int check(const fw_options *o, const daq_ops *ops, const rig_profile *rig
     ops->close(io.h);
 
     if (failed_io) {
+        free(traj1);
+        free(traj2);
         fprintf(stderr, "lfjc_fw: --check: %s%s%s (t = %.3f s into the check); 0 V written\n", io.what,
                 detail[0] ? ": " : "", detail, (double)k * T);
         return io.err != 0 ? 16 : FW_EXIT_CHECK_FAILED;
@@ -430,7 +465,8 @@ static int check(const fw_options *o, const daq_ops *ops, const rig_profile *rig
         if (!moved)
             rc_add(checks, &nc, "motion", 0,
                    "neither cart moved for +%g V over %.3f s (%ld and %ld counts; the model expects %.4f m): "
-                   "amplifier off or not enabled, wrong motor_channel, or the cart is blocked",
+                   "amplifier off, not enabled or its gain too low, wrong motor_channel, the cart is blocked, or "
+                   "friction holds it (a larger --pulse-volts moves it through)",
                    o->pulse_volts, (double)pulse_ran * T, dc, dj, model[0]);
         else if (dc < 0 && dj < 0)
             rc_add(checks, &nc, "motor_sign", 0,
@@ -450,12 +486,35 @@ static int check(const fw_options *o, const daq_ops *ops, const rig_profile *rig
             rc_add(checks, &nc, "signs", 1, "+%g V moved the cart %+.4f m and the joint cart %+.4f m",
                    o->pulse_volts, meas[0], meas[1]);
         if (moved && dc > 0 && dj > 0) {
+            /* The response to the voltage, with Coulomb friction left out: the two pulses
+             * compared over their common length, against the friction-free model. */
+            const long n = pulse2_ran < pulse_ran ? pulse2_ran : pulse_ran;
+            double m1[2], m2[2];
+            model_run(o->pulse_volts, n, 0, m1);
+            model_run(gain_volts, n, 0, m2);
+            gain_window_s = (double)n * T;
+            gain_meas[0] = traj1[n - 1];
+            gain_meas[1] = traj2[n - 1];
+            gain_model[0] = m1[0];
+            gain_model[1] = m2[0];
+            gain_ratio = (gain_meas[1] - gain_meas[0]) / (gain_model[1] - gain_model[0]);
+            /* The single pulse against the model (friction included in the measurement, not in
+             * the model: informative only); the gross check uses the friction-free ratio. */
             scale_ratio = meas[0] / model[0];
             rc_add(checks, &nc, "cart_scale",
-                   scale_ratio >= 1.0 / o->scale_tolerance && scale_ratio <= o->scale_tolerance,
-                   "the cart moved %.4f m by its encoder, the model %.4f m: ratio %.3g (allowed %.3g..%.3g; "
-                   "outside it the counts-to-metres scale, the quadrature mode or the amplifier gain is wrong)",
-                   meas[0], model[0], scale_ratio, 1.0 / o->scale_tolerance, o->scale_tolerance);
+                   gain_ratio >= 1.0 / o->scale_tolerance && gain_ratio <= o->scale_tolerance,
+                   "the cart's response to the voltage is %.3g times the model's (friction left out; a single "
+                   "pulse: %.4f m against the model's %.4f m) (allowed %.3g..%.3g; outside it the counts-to-metres "
+                   "scale, the quadrature mode or the amplifier gain is wrong)",
+                   gain_ratio, meas[0], model[0], 1.0 / o->scale_tolerance, o->scale_tolerance);
+            rc_add(checks, &nc, "amplifier_gain", fabs(gain_ratio - 1.0) <= o->gain_tolerance,
+                   "in %.3f s +%g V moved the cart %.4f m and +%g V %.4f m, the friction-free model %.4f m "
+                   "and %.4f m: the difference, which Coulomb friction leaves out, is %.3g times the "
+                   "model's (allowed %.3g..%.3g; outside it the amplifier's gain is not [rig].amplifier_gain "
+                   "= %g: check its gain switch; or the counts-to-metres scale is wrong)",
+                   gain_window_s, o->pulse_volts, gain_meas[0], gain_volts, gain_meas[1], gain_model[0],
+                   gain_model[1], gain_ratio, 1.0 - o->gain_tolerance, 1.0 + o->gain_tolerance,
+                   rig->amplifier_gain);
             joint_ratio = meas[1] / meas[0];
             rc_add(checks, &nc, "joint_follows", joint_ratio >= RC_JOINT_RATIO_MIN && joint_ratio <= RC_JOINT_RATIO_MAX,
                    "after settling the joint cart moved %.3g times the cart (model %.3g; allowed %.3g..%.3g: "
@@ -470,7 +529,7 @@ static int check(const fw_options *o, const daq_ops *ops, const rig_profile *rig
         model_run(o->pulse_volts, n_wd, n_settle, model_wd_held);
         model_run(o->pulse_volts, n_to < n_wd ? n_to : n_wd, n_wd + n_settle - (n_to < n_wd ? n_to : n_wd),
                   model_wd_expired);
-        wd_meas = (double)(cw1[0] - cw0[0]) * K * (scale_ratio > 0 ? 1.0 / scale_ratio : 1.0);
+        wd_meas = (double)(cw1[0] - cw0[0]) * K * (gain_ratio > 0 ? 1.0 / gain_ratio : 1.0);
         if (!wd_expired)
             rc_add(checks, &nc, "watchdog", 0,
                    "reloads withheld for %.3f s (timeout %.3f s) but the reload did not report an expiry: the "
@@ -487,6 +546,8 @@ static int check(const fw_options *o, const daq_ops *ops, const rig_profile *rig
                    "the output at 0 V on expiry, %.4f m had it been held)",
                    wd_timeout, wd_meas, model_wd_expired[0], model_wd_held[0]);
     }
+    free(traj1);
+    free(traj2);
     all_ok = 1;
     for (i = 0; i < nc; i++)
         all_ok &= checks[i].ok;
@@ -498,12 +559,18 @@ static int check(const fw_options *o, const daq_ops *ops, const rig_profile *rig
     fprintf(m.f, ",\n  \"io_mode\": \"%s\",\n  \"T_s\": %.17g,\n  \"encoder_m_per_count\": %.17g,\n"
                  "  \"pulse_volts\": %.17g,\n  \"pulse_s\": %.17g,\n  \"pulse_cut_short\": %s,\n"
                  "  \"displacement_m\": [%.17g, %.17g],\n  \"model_displacement_m\": [%.17g, %.17g],\n"
-                 "  \"scale_ratio\": %s,\n  \"joint_ratio\": %s,\n  \"watchdog_timeout_s\": %.17g,\n"
+                 "  \"scale_ratio\": %s,\n  \"joint_ratio\": %s,\n"
+                 "  \"gain_pulse_volts\": [%.17g, %.17g],\n  \"gain_window_s\": %.17g,\n"
+                 "  \"gain_displacement_m\": [%s, %s],\n  \"gain_model_displacement_m\": [%s, %s],\n"
+                 "  \"gain_ratio\": %s,\n  \"gain_tolerance\": %.17g,\n  \"watchdog_timeout_s\": %.17g,\n"
                  "  \"watchdog_expired\": %s,\n  \"watchdog_displacement_m\": %.17g,\n"
                  "  \"coast_m_per_mps\": %.17g,\n  \"checks\": [\n",
             rig_io_mode_name(rig->io_mode), T, K, o->pulse_volts,
             (double)pulse_ran * T, aborted ? "true" : "false", meas[0], meas[1], model[0], model[1],
             num_or_null(sr, sizeof sr, scale_ratio), num_or_null(jr, sizeof jr, joint_ratio),
+            o->pulse_volts, gain_volts, gain_window_s, num_or_null(g0, sizeof g0, gain_meas[0]),
+            num_or_null(g1, sizeof g1, gain_meas[1]), num_or_null(g2, sizeof g2, gain_model[0]),
+            num_or_null(g3, sizeof g3, gain_model[1]), num_or_null(gr, sizeof gr, gain_ratio), o->gain_tolerance,
             wd_timeout, wd_expired ? "true" : "false", wd_meas, sup_coast_m_per_mps());
     for (i = 0; i < nc; i++) {
         fprintf(m.f, "    {\"name\": \"%s\", \"ok\": %s, \"message\": ", checks[i].name, checks[i].ok ? "true" : "false");

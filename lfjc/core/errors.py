@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import re
 
-MAX_TOKEN = 80       # characters of one echoed value (a run of non-blanks) kept
+MAX_TOKEN = 200      # characters of one echoed value (a run of non-blanks) kept: a long path stays whole
 MAX_LINE = 1000      # characters of the whole message kept
 ELLIPSIS = "..."
 

@@ -55,6 +55,8 @@ static struct {
     /* physical rig */
     int phys_sign[2], motor_sign;
     double scale;
+    double amp_gain;              /* the amplifier's gain: motor volts per DAC volt */
+    double coulomb[2], coulomb_v; /* Coulomb friction of both carts (N), smooth-sign scale (m/s) */
     long latency_us, jitter_us;
     int estop_line;
     long estop_at;
@@ -99,6 +101,8 @@ void htd_reset(void)
     td.phys_sign[0] = td.phys_sign[1] = 1;
     td.motor_sign = 1;
     td.scale = 1.0;
+    td.amp_gain = 1.0;
+    td.coulomb_v = 0.002; /* [twin].coulomb_velocity of the default config */
     td.estop_line = -1;
     td.estop_at = -1;
     td.crash_at = -1;
@@ -129,6 +133,13 @@ void htd_set_rig(const char *spec)
         else if (strcmp(tok, "joint_sign") == 0) td.phys_sign[1] = atoi(v) < 0 ? -1 : 1;
         else if (strcmp(tok, "motor_sign") == 0) td.motor_sign = atoi(v) < 0 ? -1 : 1;
         else if (strcmp(tok, "scale") == 0) td.scale = atof(v);
+        else if (strcmp(tok, "amp_gain") == 0) td.amp_gain = atof(v);
+        else if (strcmp(tok, "coulomb_velocity") == 0) td.coulomb_v = atof(v);
+        else if (strcmp(tok, "coulomb") == 0) {
+            const char *colon = strchr(v, ':');
+            td.coulomb[0] = atof(v);
+            td.coulomb[1] = colon != NULL ? atof(colon + 1) : 0.0;
+        }
         else if (strcmp(tok, "latency_us") == 0) td.latency_us = atol(v);
         else if (strcmp(tok, "jitter_us") == 0) td.jitter_us = atol(v);
         else if (strcmp(tok, "estop_line") == 0) td.estop_line = atoi(v);
@@ -340,7 +351,16 @@ static void advance_plant(void)
     if (td.reads++ > 0) {
         lfjc_real next[4];
         int i;
-        lfjc_plant_step(td.x, (lfjc_real)(td.motor_sign * td.u_held), next);
+        const lfjc_real u = (lfjc_real)(td.motor_sign * td.amp_gain * td.u_held);
+        if (td.coulomb[0] > 0.0 || td.coulomb[1] > 0.0) {
+            /* the generated plant with Coulomb friction (the twin's smooth sign) */
+            lfjc_real th[LFJC_PLANT_NTHETA_F] = LFJC_PLANT_THETA_DEFAULT, f[2] = {0, 0};
+            th[LFJC_PLANT_NTHETA] = (lfjc_real)td.coulomb[0];
+            th[LFJC_PLANT_NTHETA + 1] = (lfjc_real)td.coulomb[1];
+            lfjc_plant_step_f(td.x, u, th, f, (lfjc_real)LFJC_T_S, (lfjc_real)td.coulomb_v, next);
+        } else {
+            lfjc_plant_step(td.x, u, next);
+        }
         memcpy(td.x, next, sizeof next);
         /* An end stop at -end_stop (inelastic) for both carts. */
         for (i = 0; td.end_stop > 0.0 && i < 2; i++)

@@ -49,7 +49,10 @@ void htd_set_rig(const char *spec);
  *       e.g. 0.25 for an encoder read in 1X), motor_sign (-1: motor leads swapped),
  *       start_counts=A:B (counter values with the carts at rest at x = 0), start_velocity
  *       (both carts start moving at this speed, m/s), end_stop=D (an inelastic stop at
- *       x = -D for both carts),
+ *       x = -D for both carts), amp_gain=G (the amplifier's motor volts per DAC volt,
+ *       default 1: 3 is a VoltPAQ's gain switch at x3), coulomb=FC:FJC (Coulomb friction of
+ *       the cart and the joint cart, N; the generated plant's smooth sign with
+ *       coulomb_velocity, default 0.002 m/s, as the twin),
  *       latency_us, jitter_us (each read takes latency + U(0, jitter) microseconds),
  *       estop_line, estop_at (digital line estop_line reads 1 until read estop_at, 0 from
  *       then on: an active-low switch that trips), crash_at (read N raises SIGSEGV in
