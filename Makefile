@@ -2,7 +2,7 @@
 # Both bootstrap a local virtual environment (.venv) from nothing first.
 #
 #   make check   the fast tier: every test not marked slow, arm, system or docs (<= 60 s)
-#   make test    the whole suite (what CI runs, .ci/run)
+#   make test    the whole suite (what CI runs, .ci/run), in two processes (pytest-xdist)
 #   make bench   the simulation-core benchmark (benchmarks/bench_sim.py)
 
 PYTHON ?= python3
@@ -11,6 +11,9 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
 OUT    ?= out/demo
 PYTEST := $(BIN)/python -m pytest
+# Two worker processes, tests handed out as workers free up; the session's builds (harness,
+# STM32 and PIL images) are made once and shared (tests/conftest.py).
+XDIST  := -n 2 --dist worksteal
 FAST   := not slow and not arm and not system and not docs
 
 .PHONY: demo test check bench clean venv
@@ -32,7 +35,7 @@ demo: $(STAMP)
 	$(BIN)/lfjc demo --out $(OUT)
 
 test: $(STAMP)
-	$(PYTEST) -q
+	$(PYTEST) -q $(XDIST)
 
 check: $(STAMP)
 	$(PYTEST) -q -m "$(FAST)"
