@@ -61,7 +61,14 @@ def test_total_overruns_stop_the_run_and_an_on_time_sample_resets_the_count(fw, 
     assert side["overruns"] == 5 and side["last_voltage"] == 0.0
     assert side["max_overruns"] == 5 and side["max_consecutive_overruns"] == 2
     cols = read_log(log)
-    assert int(np.count_nonzero(cols["latency_us"] >= 2500)) == 5
+    slow = np.flatnonzero(cols["latency_us"] >= 2500)
+    assert set(slow) <= set(range(20, cols["t"].size, 2)), slow  # only the injected samples are slow
+    if slow.size < 5:
+        # on a busy machine a sample can overrun by itself and count towards the limit: its
+        # skipped period shows as a late flag on a row that does not follow a slow sample
+        late_rows = np.flatnonzero(cols["late"] > 0)
+        natural = [r for r in late_rows if r - 1 not in set(slow)]
+        assert slow.size + len(natural) >= 5, (slow, late_rows)
 
 
 def test_without_limits_a_slow_run_completes_with_its_late_samples_flagged(fw, tmp_path):

@@ -161,16 +161,45 @@ def compile_function(fn: ca.Function, also=(), suffix: str = "") -> Path:
     d = private_dir(cache_dir())
     stem = f"{name}{suffix}_{key}"
     so = d / f"{stem}.so"
-    if not verified(so):
-        # Compiled in a private temporary folder under a fixed relative name, so the
-        # library's bytes (its FILE symbol included) do not depend on the process.
-        with _notice(f"compiling {name} (once: it is cached in {d})"), \
-                tempfile.TemporaryDirectory(dir=d, prefix=".build-") as work:
-            Path(work, f"{stem}.c").write_text(src)
-            subprocess.run([_compiler(), *CFLAGS, "-fPIC", "-shared", f"{stem}.c", "-o", "lib.so",
-                            "-lm"], check=True, capture_output=True, cwd=work)
-            store(Path(work, "lib.so"), so)
+    if verified(so):
+        return so
+    # Two processes that need the same library (two simulations started at once, the test
+    # suite's workers) compile it once: the second waits for the first's lock and finds it.
+    with _key_lock(d / f".{stem}.lock"):
+        if not verified(so):
+            # Compiled in a private temporary folder under a fixed relative name, so the
+            # library's bytes (its FILE symbol included) do not depend on the process.
+            with _notice(f"compiling {name} (once: it is cached in {d})"), \
+                    tempfile.TemporaryDirectory(dir=d, prefix=".build-") as work:
+                Path(work, f"{stem}.c").write_text(src)
+                subprocess.run([_compiler(), *CFLAGS, "-fPIC", "-shared", f"{stem}.c", "-o", "lib.so",
+                                "-lm"], check=True, capture_output=True, cwd=work)
+                store(Path(work, "lib.so"), so)
     return so
+
+
+class _key_lock:
+    """An exclusive lock on ``path`` (created if missing) for a ``with`` block; where the
+    platform has no ``fcntl`` the block runs unlocked (a duplicate compile, still correct:
+    :func:`store` replaces atomically)."""
+
+    def __init__(self, path: Path):
+        self.path = path
+
+    def __enter__(self):
+        try:
+            import fcntl
+        except ImportError:
+            self.fh = None
+            return self
+        self.fh = open(self.path, "a")
+        fcntl.flock(self.fh, fcntl.LOCK_EX)
+        return self
+
+    def __exit__(self, kind, exc, tb):
+        if self.fh is not None:
+            self.fh.close()
+        return False
 
 
 class _notice:
