@@ -31,6 +31,7 @@ set(LFJC_GENERATED_PUBLIC_HEADERS
   lfjc_api.h
   lfjc_gdi.h
   lfjc_laws.h
+  lfjc_link_frames.h
   lfjc_log_schema.h
   lfjc_lqi.h
   lfjc_lqr.h

@@ -849,7 +849,10 @@ def _run_serial(args) -> int:
           f"{e.get('interrupts', 0)}, missed {e.get('missed', 0)}; worst {unit}: interrupt "
           f"{board.stamps_to(res.hello, e.get('worst_isr', 0))}, entry to output "
           f"{board.stamps_to(res.hello, e.get('worst_output', 0))}, lfjc_{args.controller}_step "
-          f"{board.stamps_to(res.hello, e.get('worst_step', 0))}; wrote {log} and {log}.json", file=sys.stderr)
+          f"{board.stamps_to(res.hello, e.get('worst_step', 0))}; stack {e.get('stack_used', 0)} of "
+          f"{res.hello.stack_size} B; wrote {log} and {log}.json", file=sys.stderr)
+    if res.hello.reset_causes:
+        print(f"lfjc: board: its last reset: {', '.join(res.hello.reset_causes)}", file=sys.stderr)
     return code
 
 

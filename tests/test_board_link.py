@@ -23,7 +23,7 @@ ZERO = 2048
 # ---- the host's stop ----------------------------------------------------------------------
 def _end(cause="sigint", steps=3, stop_step=3) -> bytes:
     return board.END.pack(board.CAUSE_INDEX[cause], dict(board.CAUSES)[cause], steps, stop_step, steps, 0, 0, 0.0,
-                          ZERO, 0, 0, 0, 0, 0)
+                          ZERO, 0, 0, 0, 0, 0, 1024)
 
 
 def _row(k: int) -> bytes:
@@ -134,7 +134,7 @@ class FakeLink(board.Link):
         if words == ["hello"]:
             b.queue.append(("H", board.HELLO.pack(board.LINK_MAGIC, 2, 1, 4, 20, 0, 1000, 1e-3, 10 ** 9, 0, ZERO,
                                                   20 / 4096, 0.0, ",".join(CONTROLLERS).encode(), b"0" * 64, 250,
-                                                  1.5, 6.0, 10.0)))
+                                                  1.5, 6.0, 10.0, 0, 16384)))
         elif words == ["status"]:
             b.queue.append(("S", board.STATUS.pack(0, ZERO, 250, 0, -1, *board.END.unpack(bytes(board.END.size)))))
         elif words and words[0] in ("ctrl", "ref", "start"):
@@ -253,7 +253,8 @@ int main(void)
 
 def _compile(tmp_path, name, main_src, defs=(), fake_regs=False):
     (tmp_path / f"{name}_main.c").write_text(main_src)
-    cmd = ["gcc", "-std=c99", "-O1", "-Wall", "-Wextra", "-Werror", f"-I{FW}", *defs]
+    cmd = ["gcc", "-std=c99", "-O1", "-Wall", "-Wextra", "-Werror", f"-I{FW}", f"-I{board.GENERATED_DIR / 'single'}",
+           *defs]
     if fake_regs:
         (tmp_path / "fake_regs.h").write_text(_FAKE_REGS_H)
         cmd += ["-include", str(tmp_path / "fake_regs.h")]
@@ -297,3 +298,33 @@ def test_the_dac_holds_zero_volts_before_it_is_enabled_and_a_halt_does_not_freez
     assert all(dhr == ZERO for _, cr, dhr, _ in states if cr & 1), states
     kr = [fz for a, _, _, fz in states if a == "40003000"]
     assert kr and all(fz & 0x1800 == 0 for fz in kr), states
+
+
+def test_the_frames_are_one_definition_the_c_compiler_lays_out_as_the_host_reads(tmp_path):
+    """lfjc_link_frames.h (generated from lfjc.core.link_schema) carries compile-time checks of
+    every struct's size and field offsets; the host's struct formats come from the same schema.
+    A header whose layout the compiler pads differently does not compile."""
+    from lfjc.core import link_schema
+    header = board.GENERATED_DIR / "single" / "lfjc_link_frames.h"
+    assert header.read_text() == link_schema.c_header()
+    assert board.HELLO.size == link_schema.size("hello") and board.LINK_MAGIC == link_schema.MAGIC.encode()
+    assert board.STATUS.size == 20 + board.END.size
+    src = tmp_path / "frames.c"
+    src.write_text('#include "lfjc_link_frames.h"\nint main(void) { return 0; }\n')
+    ok = subprocess.run(["gcc", "-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", f"-I{header.parent}",
+                         str(src), "-o", str(tmp_path / "a")], capture_output=True, text=True)
+    assert ok.returncode == 0, ok.stderr
+    # a field the compiler aligns apart from the schema's offsets is caught
+    bad = header.read_text().replace("    uint32_t io;", "    double io;", 1)
+    (tmp_path / "lfjc_link_frames.h").write_text(bad)
+    p = subprocess.run(["gcc", "-std=c99", f"-I{tmp_path}", str(src), "-o", str(tmp_path / "b")],
+                       capture_output=True, text=True)
+    assert p.returncode != 0 and "link_hello" in p.stderr
+
+
+def test_the_hello_frame_names_the_reset_cause():
+    h = board.Hello("board", "dac", 4, 20, True, 1000, 1e-3, 168_000_000, 168_000_000, 2048, 20 / 4096, 0.0,
+                    ("agdi",), "0" * 64, reset_flags=(1 << 29) | (1 << 26))
+    assert h.reset_causes == ("reset pin", "independent watchdog")
+    assert board.Hello("emu", "dac", 4, 20, True, 1000, 1e-3, 10 ** 9, 0, 2048, 20 / 4096, 0.0,
+                       ("agdi",), "0" * 64).reset_causes == ()

@@ -84,6 +84,9 @@ def test_ten_seconds_at_1khz_zero_missed_and_host_harness_itae(build, host_singl
     assert "timer interrupts 10000, missed 0" in line, line
     side = json.loads((tmp_path / "board.csv.json").read_text())
     assert (side["exit_reason"], side["steps"], side["overruns"], side["last_voltage"]) == ("completed", 10000, 0, 0.0)
+    # the painted stack's high-water mark: used, and inside the 16 KB the linker reserves
+    assert side["stack_size_bytes"] == 16384 and 256 < side["stack_used_bytes"] < side["stack_size_bytes"], side
+    assert side["board_reset_causes"] == []   # QEMU models no RCC: no reset flags to report
     assert _last_write(record) == (ZERO, board.CART_OUT_FINAL)
     # every sample's output reached the cart: the open frame, 10000 codes, the final 0 V
     assert len(record["writes"]) == 10002

@@ -216,6 +216,9 @@ static struct link_end last_end;        /* the end frame of the last run that en
 static volatile int32_t out_code;       /* the output code written last */
 
 static uint32_t cpu_hz;
+static uint32_t reset_flags;   /* RCC_CSR's reset flags at start (hello frame) */
+uint32_t fw_stack_size(void);  /* startup.c: the stack's size and high-water mark */
+uint32_t fw_stack_used(void);
 static volatile uint32_t heartbeat;     /* main loop progress, checked by the interrupt */
 static uint32_t heartbeat_seen, heartbeat_age;
 
@@ -485,6 +488,8 @@ static void send_hello(void)
     h.braking_margin = rig_checks.braking_zone ? (float)rig_checks.braking_margin : 0.0f;
     h.rms_limit_v = (float)rig_checks.rms_limit_v;
     h.rms_window_s = (float)rig_checks.rms_window_s;
+    h.reset_flags = reset_flags;
+    h.stack_size = fw_stack_size();
     tx_frame_main(LINK_HELLO, &h, sizeof h);
 }
 
@@ -687,6 +692,7 @@ void fw_fault_c(const uint32_t *frame)
 int main(void)
 {
     uint32_t brr;
+    reset_flags = io_reset_flags();
     cpu_hz = io_init();
     out_code = IO_ZERO_CODE;
     sup_configure(&rig_checks);
@@ -729,6 +735,7 @@ int main(void)
         commands();
         if (run.state == RUN_ENDED) {
             run.end.worst_wait = io_worst_wait();
+            run.end.stack_used = fw_stack_used();
             tx_frame_main(LINK_END, &run.end, sizeof run.end);
             last_end = run.end;
             run.state = RUN_IDLE;

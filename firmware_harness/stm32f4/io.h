@@ -11,6 +11,9 @@
 /* Clocks, pins, timers; returns the core clock in Hz, 0 if the clock setup failed
  * (a run is then refused: the timer constants assume the configured clock). */
 uint32_t io_init(void);
+/* RCC_CSR's reset flags (bits 24-31) as the reset left them, then cleared (RMVF) so the next
+ * reset reports only its own cause; call before io_init. 0 in emulation (no RCC model). */
+uint32_t io_reset_flags(void);
 /* Clock of the host link's USART2 (APB1), Hz. */
 uint32_t io_apb1_hz(void);
 /* Timer clock of TIM3 and its prescaler/auto-reload for rate_hz; 0 if not exact. */

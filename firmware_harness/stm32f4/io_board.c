@@ -228,6 +228,13 @@ void io_safe_output(void)
 
 void io_amp_enable(int on) { pin_write(GPIOB_BASE, 0u, on); }
 
+uint32_t io_reset_flags(void)
+{
+    uint32_t flags = RCC_CSR & 0xFF000000u;
+    RCC_CSR |= RCC_CSR_RMVF;
+    return flags & ~RCC_CSR_RMVF;
+}
+
 uint32_t io_worst_wait(void) { return 0; }
 void io_reset_stats(void) {}
 int io_poll(void) { return 1; }

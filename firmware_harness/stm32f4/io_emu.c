@@ -154,6 +154,7 @@ static int32_t le32(const uint8_t *p)
  * The wait costs at most about 4096 x 7 guest instructions however slow the host is. WFE
  * is QEMU's yield to its CPU loop, which lets its I/O thread deliver the cart's answer.
  * (On silicon this loop does not exist: the encoders are read directly.) */
+uint32_t io_reset_flags(void) { return 0; }   /* QEMU's netduinoplus2 models no RCC */
 uint32_t io_worst_wait(void) { return worst_wait; }
 void io_reset_stats(void) { worst_wait = 0; }
 

@@ -1,5 +1,7 @@
-/* The serial links of the STM32F4 image. lfjc/hardware/board.py mirrors every layout here; change
- * both together (LINK_MAGIC names the version).
+/* The serial links of the STM32F4 image. The frames to the host (struct link_hello, link_end,
+ * link_status, link_fault) and LINK_MAGIC are generated from lfjc/core/link_schema.py into
+ * lfjc_link_frames.h, which lfjc/hardware/board.py reads too; the constants below and the
+ * cart link are mirrored in board.py by hand: change both together.
  *
  * Host link (USART2: the ST-LINK virtual COM port on the board, a QEMU chardev in
  * emulation), identical in both builds.
@@ -24,9 +26,10 @@
 
 #include <stdint.h>
 
+#include "lfjc_link_frames.h"   /* generated: the frames to the host, LINK_MAGIC */
+
 #define LINK_SYNC0 0xA5u
 #define LINK_SYNC1 0x5Au
-#define LINK_MAGIC "LFJCSTM2"
 #define LINK_MAX_PAYLOAD 256u
 
 /* Frame types (board -> host). */
@@ -44,47 +47,8 @@
 #define LINK_OUT_DAC  1u
 #define LINK_OUT_PWM  2u
 
-struct link_hello {
-    char magic[8];            /* LINK_MAGIC */
-    uint32_t io;              /* LINK_IO_* */
-    uint32_t output;          /* LINK_OUT_* */
-    uint32_t real_size;       /* sizeof(lfjc_real) */
-    uint32_t ndiag_max;       /* largest ndiag of the controllers in the image */
-    uint32_t runtime_gains;   /* 1: the image runs lfjc_<ctrl>_step_p with settable gains */
-    uint32_t sample_rate_hz;  /* the timer interrupt's rate */
-    float T_s;                /* LFJC_T_S */
-    uint32_t stamp_hz;        /* time stamps: cycles (board) or virtual ns (QEMU) per second */
-    uint32_t cpu_hz;          /* core clock the image set up (0: the clock setup failed) */
-    uint32_t zero_code;       /* the output code of 0 V */
-    float volts_per_code;     /* output LSB, V */
-    float ref_offset;         /* LFJC_REF_OFFSET */
-    char controllers[24];     /* the laws the image runs ("agdi,gdi,lqi,lqr": src/controller_list.h), NUL-padded */
-    char config_sha256[64];   /* LFJC_CONFIG_SHA256, hex */
-    uint32_t host_timeout_ms; /* a run ends after this long without a byte from the host */
-    float braking_margin;     /* the supervisor's braking zone: factor on the coasting distance, 0 = off */
-    float rms_limit_v;        /* the supervisor's RMS voltage limit, 0 = off */
-    float rms_window_s;       /* its time constant */
-};
-
 struct link_row_head {
     uint32_t k;               /* sample index; t = k T_s */
-};
-
-struct link_end {
-    uint32_t cause;           /* fw_cause of firmware_harness/src/supervisor.h */
-    int32_t exit_code;        /* fw_cause_exit_code(cause) */
-    uint32_t steps;           /* rows sent */
-    int32_t stop_step;        /* sample of a stop cause, or -1 */
-    uint32_t interrupts;      /* timer interrupts taken while the run was active */
-    uint32_t missed;          /* interrupts that found the previous exchange incomplete */
-    uint32_t rows_dropped;    /* rows lost to a full transmit buffer */
-    float last_voltage;       /* volts of the last output code written */
-    int32_t last_code;        /* that code */
-    uint32_t worst_isr;       /* stamps: ISR entry to ISR end, worst */
-    uint32_t worst_output;    /* stamps: ISR entry to the output write, worst */
-    uint32_t worst_step;      /* stamps: across lfjc_<ctrl>_step, worst */
-    uint32_t detail;          /* LINK_DETAIL_* */
-    uint32_t worst_wait;      /* stamps: output write to the cart's answer complete (QEMU), worst */
 };
 
 #define LINK_DETAIL_NONE      0u
@@ -98,22 +62,6 @@ struct link_end {
 #define LINK_STATE_ARMED  1u      /* started, waiting for the output to open (emulation) */
 #define LINK_STATE_ACTIVE 2u
 #define LINK_STATE_ENDED  3u      /* ended, its end frame not sent yet */
-
-struct link_status {
-    uint32_t state;           /* LINK_STATE_* */
-    int32_t code;             /* the output code written last (the 0 V code between runs) */
-    uint32_t host_timeout_ms; /* as in the hello frame */
-    uint32_t runs_ended;      /* runs ended since reset; 0: `end` is all zero */
-    int32_t last_rx_step;     /* sample at which the last byte from the host arrived in the last run */
-    struct link_end end;      /* the end frame of the last run that ended */
-};
-
-struct link_fault {
-    uint32_t ipsr;            /* exception number */
-    uint32_t cfsr;            /* SCB->CFSR */
-    uint32_t pc;              /* stacked PC */
-    int32_t zero_code;        /* the code written */
-};
 
 /* ---- cart link (emulation) ----------------------------------------------------------- */
 #define CART_OUT_SYNC 0xC5u

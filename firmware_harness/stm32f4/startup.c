@@ -10,10 +10,12 @@
 
 extern uint32_t __data_start[], __data_end[], __data_load[];
 extern uint32_t __bss_start[], __bss_end[];
-extern uint32_t __stack_top[];
+extern uint32_t __stack_top[], __stack_limit[];
 
 int main(void);
 void reset_handler(void);
+uint32_t fw_stack_size(void);
+uint32_t fw_stack_used(void);
 void fw_fault_entry(void);
 void tim3_irq(void);
 void usart2_irq(void);
@@ -50,6 +52,21 @@ static void (*const vectors[])(void) = {
 typedef char vector_table_complete[(sizeof vectors / sizeof vectors[0] == 16 + N_IRQS) ? 1 : -1];
 typedef char tim3_position[(IRQ_TIM3 == 29 && IRQ_USART2 == 38 && N_IRQS == 97) ? 1 : -1];
 
+#define STACK_PAINT 0xC5C5C5C5u
+
+uint32_t fw_stack_size(void)
+{
+    return (uint32_t)((uintptr_t)__stack_top - (uintptr_t)__stack_limit);
+}
+
+uint32_t fw_stack_used(void)
+{
+    const uint32_t *p = __stack_limit;
+    while (p < __stack_top && *p == STACK_PAINT)
+        ++p;
+    return (uint32_t)((uintptr_t)__stack_top - (uintptr_t)p);
+}
+
 void reset_handler(void)
 {
     uint32_t *dst;
@@ -66,6 +83,14 @@ void reset_handler(void)
         *dst++ = *src++;
     for (dst = __bss_start; dst < __bss_end;)
         *dst++ = 0;
+    {
+        /* Paint the stack below the running frame: the deepest word ever written since
+         * reset is the high-water mark (fw_stack_used, in every end frame). */
+        uint32_t sp;
+        __asm__ volatile("mov %0, sp" : "=r"(sp));
+        for (dst = __stack_limit; (uintptr_t)dst < sp - 64u;)
+            *dst++ = STACK_PAINT;
+    }
 
     (void)main();
     for (;;)

@@ -40,6 +40,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from lfjc.core import link_schema
 from lfjc.core.config import PROJECT_ROOT
 from lfjc.hardware.harness import HarnessError, build_error_line, image_size, make_images
 
@@ -59,10 +60,14 @@ FLASH_ADDRESS = 0x08000000
 
 # ---- link.h ---------------------------------------------------------------------------
 SYNC = b"\xa5\x5a"
-LINK_MAGIC = b"LFJCSTM2"
-HELLO = struct.Struct("<8s6If3I2f24s64sI3f")
-END = struct.Struct("<IiIiIIIfiIIIII")
-STATUS = struct.Struct("<IiIIi" + END.format.lstrip("<"))
+# The frames to the host: one definition, lfjc.core.link_schema (emitted as lfjc_link_frames.h).
+LINK_MAGIC = link_schema.MAGIC.encode()
+HELLO = struct.Struct(link_schema.fmt("hello"))
+END = struct.Struct(link_schema.fmt("end"))
+STATUS = struct.Struct(link_schema.fmt("status"))
+# RCC_CSR's reset flags (RM0390 6.3.22), as the hello frame reports them.
+RESET_FLAGS = {25: "brown-out", 26: "reset pin", 27: "power-on", 28: "software", 29: "independent watchdog",
+               30: "window watchdog", 31: "low-power"}
 STATES = {0: "idle", 1: "armed", 2: "active", 3: "ended"}
 # During a run the board ends it (watchdog_expired, detail 4) after the hello frame's
 # host_timeout_ms without a byte from the host: the host sends an empty line (the
@@ -71,7 +76,7 @@ HEARTBEAT_S = 0.05
 # 'stop' is sent until the board acknowledges it: STOP_TRIES times, STOP_ACK_S apart.
 STOP_TRIES = 8
 STOP_ACK_S = 0.25
-FAULT = struct.Struct("<IIIi")
+FAULT = struct.Struct(link_schema.fmt("fault"))
 IO_NAMES = {1: "board", 2: "emu"}
 OUTPUT_NAMES = {1: "dac", 2: "pwm"}
 DETAILS = {0: None, 1: "the virtual cart's frame had not arrived by the next timer interrupt",
@@ -314,9 +319,10 @@ class Link:
         payload = self.expect("S", timeout, "'status'")[1]
         if len(payload) != STATUS.size:
             raise BoardError(f"the board's status has {len(payload)} bytes, expected {STATUS.size}")
-        v = STATUS.unpack(payload)
-        return {"state": STATES.get(v[0], "?"), "code": v[1], "host_timeout_ms": v[2], "runs_ended": v[3],
-                "last_rx_step": v[4], "end": end_frame(payload[20:]) if v[3] else None}
+        v = link_schema.unpack("status", payload)
+        return {"state": STATES.get(v["state"], "?"), "code": v["code"], "host_timeout_ms": v["host_timeout_ms"],
+                "runs_ended": v["runs_ended"], "last_rx_step": v["last_rx_step"],
+                "end": v["end"] if v["runs_ended"] else None}
 
     def command(self, line: str, timeout: float = 5.0) -> bytes:
         """Send ``line``; the text of the board's acceptance (a refusal raises)."""
@@ -358,19 +364,29 @@ class Hello:
     braking_margin: float = 0.0     # the board's supervisor: braking zone factor (0: off)
     rms_limit_v: float = 0.0        # its RMS voltage limit (0: off)
     rms_window_s: float = 0.0
+    reset_flags: int = 0            # RCC_CSR bits 24-31 at start (0 in emulation)
+    stack_size: int = 0             # bytes reserved for the stack
+
+    @property
+    def reset_causes(self) -> tuple:
+        """The reset's causes named from :attr:`reset_flags` (empty: none reported)."""
+        return tuple(name for bit, name in RESET_FLAGS.items() if self.reset_flags >> bit & 1)
 
     @classmethod
     def parse(cls, payload: bytes) -> Hello:
+        if len(payload) < 8 or payload[:8] != LINK_MAGIC:
+            raise BoardError(f"the board speaks another link protocol ({payload[:8]!r}, this lfjc "
+                             f"{LINK_MAGIC!r}): rebuild and flash the image")
         if len(payload) != HELLO.size:
             raise BoardError(f"the board's hello has {len(payload)} bytes, expected {HELLO.size}: "
                              f"rebuild and flash the image")
-        v = HELLO.unpack(payload)
-        if v[0] != LINK_MAGIC:
-            raise BoardError(f"the board speaks another link protocol ({v[0]!r}): rebuild and flash the image")
-        names = v[13].rstrip(b"\0").decode(errors="replace")
-        return cls(IO_NAMES.get(v[1], "?"), OUTPUT_NAMES.get(v[2], "?"), v[3], v[4], bool(v[5]), v[6], v[7],
-                   v[8], v[9], v[10], v[11], v[12], tuple(names.split(",")) if names else (),
-                   v[14].decode(errors="replace"), v[15], v[16], v[17], v[18])
+        v = link_schema.unpack("hello", payload)
+        names = v["controllers"].rstrip(b"\0").decode(errors="replace")
+        return cls(IO_NAMES.get(v["io"], "?"), OUTPUT_NAMES.get(v["output"], "?"), v["real_size"], v["ndiag_max"],
+                   bool(v["runtime_gains"]), v["sample_rate_hz"], v["T_s"], v["stamp_hz"], v["cpu_hz"],
+                   v["zero_code"], v["volts_per_code"], v["ref_offset"], tuple(names.split(",")) if names else (),
+                   v["config_sha256"].decode(errors="replace"), v["host_timeout_ms"], v["braking_margin"],
+                   v["rms_limit_v"], v["rms_window_s"], v["reset_flags"], v["stack_size"])
 
 
 def check_controller(hello: Hello, controller: str) -> None:
@@ -394,9 +410,7 @@ def check_controller(hello: Hello, controller: str) -> None:
 
 
 def end_frame(payload: bytes) -> dict:
-    keys = ("cause", "exit_code", "steps", "stop_step", "interrupts", "missed", "rows_dropped", "last_voltage",
-            "last_code", "worst_isr", "worst_output", "worst_step", "detail", "worst_wait")
-    return dict(zip(keys, END.unpack(payload)))
+    return link_schema.unpack("end", payload)
 
 
 def stamps_to(hello: Hello, stamps: int) -> int:
@@ -664,6 +678,8 @@ def write_run(res: SerialRun, log: Path, controller: str, reference: str, freque
         "realtime": "timer interrupt", "overruns": end["missed"] if end else 0,
         "worst_latency_ns": ns(end["worst_output"]) if end else 0, "wall_time_s": res.wall_time_s,
         "last_voltage": last_voltage, "exit_reason": exit_reason, "exit_code": exit_code, "detail": detail,
+        "board_reset_causes": list(h.reset_causes),
+        "stack_used_bytes": end["stack_used"] if end else None, "stack_size_bytes": h.stack_size,
         "columns": log_schema.sidecar_columns(header),
     }
     with atomic_path(log) as tmp:
