@@ -27,7 +27,7 @@ static void on_fatal(int sig)
 int fatal_arm(const daq_ops *ops, daq_handle *h)
 {
     static int installed;
-    static const int sigs[4] = {SIGSEGV, SIGABRT, SIGBUS, SIGFPE};
+    static const int sigs[] = {SIGSEGV, SIGABRT, SIGBUS, SIGFPE, SIGILL, SIGTRAP, SIGSYS};
     int i;
     fatal_ops = ops;
     fatal_handle = h;
@@ -43,7 +43,7 @@ int fatal_arm(const daq_ops *ops, daq_handle *h)
         sa.sa_handler = on_fatal;
         sigemptyset(&sa.sa_mask);
         sa.sa_flags = SA_ONSTACK;
-        for (i = 0; i < 4; i++)
+        for (i = 0; i < (int)(sizeof sigs / sizeof sigs[0]); i++)
             if (sigaction(sigs[i], &sa, NULL) != 0)
                 return -1;
         installed = 1;

@@ -1,4 +1,4 @@
-/* Fatal signals (SIGSEGV, SIGABRT, SIGBUS, SIGFPE): one best-effort 0 V write through the
+/* Fatal signals (SIGSEGV, SIGABRT, SIGBUS, SIGFPE, SIGILL, SIGTRAP, SIGSYS): one best-effort 0 V write through the
  * backend's emergency_zero, then the signal's default action (core, exit by the signal).
  * A write that hangs (a lock held by the crashed code) is ended by alarm(1). Whatever
  * this cannot stop, the board watchdog's 0 V expiration state does. */

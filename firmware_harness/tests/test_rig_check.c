@@ -4,6 +4,7 @@
  * path ends with the card at 0 V, the watchdog stopped and the card closed. */
 #define _POSIX_C_SOURCE 200809L
 #include <math.h>
+#include <signal.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -292,6 +293,21 @@ int main(int argc, char **argv)
           "SIGSEGV mid-run: killed by the signal, 0 V written from the handler (%d)", r.rc);
     ok++;
     result_free(&r);
+    {
+        /* every fatal signal, not only SIGSEGV: an illegal instruction, a trap, a bad system call */
+        static const int sigs[] = {SIGILL, SIGTRAP, SIGSYS, SIGBUS, SIGFPE, SIGABRT};
+        size_t i;
+        for (i = 0; i < sizeof sigs / sizeof sigs[0]; i++) {
+            char spec[64];
+            snprintf(spec, sizeof spec, "crash_at=100,crash_signal=%d", sigs[i]);
+            run("run_crash_sig", NULL, "board=q8_usb\n", spec, NULL, &r);
+            CHECK(r.rc == 128 + sigs[i] && trace_value(r.trace, "crashed") == 1.0 &&
+                      trace_value(r.trace, "last_written_volts") == 0.0,
+                  "signal %d mid-run: killed by it, 0 V written from the handler (%d)", sigs[i], r.rc);
+            ok++;
+            result_free(&r);
+        }
+    }
 
     /* Bad profiles: one line, exit 2, nothing opened. */
     run("bad_key", "check", "board=q8_usb\ncolour=red\n", NULL, NULL, &r);

@@ -61,6 +61,7 @@ static struct {
     int estop_line;
     long estop_at;
     long crash_at;
+    int crash_signal;             /* the signal crash_at raises (default SIGSEGV) */
     int crashed;
     double end_stop;
     unsigned long rng;
@@ -106,6 +107,7 @@ void htd_reset(void)
     td.estop_line = -1;
     td.estop_at = -1;
     td.crash_at = -1;
+    td.crash_signal = SIGSEGV;
     td.rng = 12345u;
     the_card.open = 0;
     the_task.exists = the_task.running = 0;
@@ -145,6 +147,7 @@ void htd_set_rig(const char *spec)
         else if (strcmp(tok, "estop_line") == 0) td.estop_line = atoi(v);
         else if (strcmp(tok, "estop_at") == 0) td.estop_at = atol(v);
         else if (strcmp(tok, "crash_at") == 0) td.crash_at = atol(v);
+        else if (strcmp(tok, "crash_signal") == 0) td.crash_signal = atoi(v);
         else if (strcmp(tok, "end_stop") == 0) td.end_stop = atof(v);
         else if (strcmp(tok, "late_from") == 0) td.late_from = atol(v);
         else if (strcmp(tok, "start_velocity") == 0) td.x[2] = td.x[3] = (lfjc_real)atof(v);
@@ -346,7 +349,7 @@ static void advance_plant(void)
         /* A crash of the program using the card (the trace is written by the next
          * analog write: the fatal-signal path's 0 V). */
         td.crashed = 1;
-        raise(SIGSEGV);
+        raise(td.crash_signal);
     }
     if (td.reads++ > 0) {
         lfjc_real next[4];

@@ -56,7 +56,8 @@ void htd_set_rig(const char *spec);
  *       latency_us, jitter_us (each read takes latency + U(0, jitter) microseconds),
  *       estop_line, estop_at (digital line estop_line reads 1 until read estop_at, 0 from
  *       then on: an active-low switch that trips), crash_at (read N raises SIGSEGV in
- *       the calling program; the next analog write, its fatal-signal 0 V, writes the trace),
+ *       the calling program, or the signal crash_signal=N; the next analog write, its
+ *       fatal-signal 0 V, writes the trace),
  *       late_from (latency_us and jitter_us apply from read N on, with a task from sample N on;
  *       default 0)
  *
