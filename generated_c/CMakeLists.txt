@@ -39,6 +39,7 @@ set(LFJC_GENERATED_PUBLIC_HEADERS
   lfjc_reference.h
   lfjc_scenario.h
   lfjc_sensor.h
+  lfjc_stop_causes.h
   lfjc_vfilter.h)
 
 include(GNUInstallDirs)

@@ -328,3 +328,28 @@ def test_the_hello_frame_names_the_reset_cause():
     assert h.reset_causes == ("reset pin", "independent watchdog")
     assert board.Hello("emu", "dac", 4, 20, True, 1000, 1e-3, 10 ** 9, 0, 2048, 20 / 4096, 0.0,
                        ("agdi",), "0" * 64).reset_causes == ()
+
+
+def test_the_stop_causes_are_one_table_the_harness_and_the_host_read_alike(tmp_path):
+    """fw_cause's index, exit_reason, exit code and message, as the harness's supervisor.c has
+    them (built from the generated lfjc_stop_causes.h) and as the host reads the board's end
+    frame (lfjc.core.stop_causes). A host that read supervisor.c by pattern lost the causes
+    whose names have digits (sigusr1, sigusr2) and shifted every later index."""
+    from lfjc.core import stop_causes
+    gen = board.GENERATED_DIR
+    src = tmp_path / "causes.c"
+    src.write_text('#include <stdio.h>\n#include "supervisor.h"\n'
+                   'int main(void) { int i; for (i = 0; i < FW_N_CAUSES; i++) '
+                   'printf("%s|%d|%s\\n", fw_cause_name((fw_cause)i), fw_cause_exit_code((fw_cause)i), '
+                   'fw_cause_message((fw_cause)i)); return 0; }\n')
+    exe = tmp_path / "causes"
+    p = subprocess.run(["gcc", "-std=c99", "-Wall", "-Wextra", "-Wno-unused-parameter", "-Werror", f"-I{FW.parent / 'src'}", f"-I{gen}",
+                        str(src), str(FW.parent / "src" / "supervisor.c"), str(gen / "lfjc_plant.c"),
+                        str(gen / "lfjc_plant_casadi.c"), "-o", str(exe), "-lm"], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    rows = [ln.split("|") for ln in subprocess.run([str(exe)], capture_output=True, text=True,
+                                                    check=True).stdout.splitlines()]
+    assert [(n, int(c), m) for n, c, m in rows] == [(c.name, c.exit_code, c.message) for c in stop_causes.CAUSES]
+    assert board.CAUSES == tuple((n, int(c)) for n, c, _ in rows)
+    assert board.CAUSES[board.CAUSE_INDEX["sigpipe"]] == ("sigpipe", 141)
+    assert len({c.name for c in stop_causes.CAUSES}) == len(stop_causes.CAUSES)

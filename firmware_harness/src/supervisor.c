@@ -18,39 +18,9 @@ static const struct {
     const char *name;
     const char *message;
 } causes[FW_N_CAUSES] = {
-    {0, "running", "running"},
-    {0, "completed", "run completed"},
-    {10, "position_limit", "position limit exceeded"},
-    {11, "sensor_nonfinite", "non-finite sensor value"},
-    {12, "sensor_jump", "implausible sensor jump"},
-    {13, "sensor_stuck", "cart encoder stuck while the motor is driven"},
-    {14, "controller_error", "controller step returned an error"},
-    {15, "controller_nonfinite", "controller reported a non-finite input, state or result"},
-    {16, "daq_read_error", "DAQ read error"},
-    {17, "daq_write_error", "DAQ write error"},
-    {18, "watchdog_expired", "DAQ watchdog expired"},
-    {19, "watchdog_error", "DAQ watchdog error"},
-    {20, "filter_error", "velocity filter returned an error"},
-    {21, "controller_init_error", "controller initialisation failed"},
-    {4, "daq_open_error", "cannot open the DAQ"},
-    {5, "log_error", "cannot write the log"},
-    {130, "sigint", "interrupted (SIGINT)"},
-    {143, "sigterm", "terminated (SIGTERM)"},
-    {129, "sighup", "hung up (SIGHUP)"},
-    {22, "braking_zone", "braking zone: at this speed the cart would coast past the position limit"},
-    {23, "voltage_rms", "RMS motor voltage above the motor's rating"},
-    {24, "estop", "limit switch / E-stop input tripped"},
-    {25, "overrun", "too many overruns"},
-    {131, "sigquit", "quit (SIGQUIT)"},
-    {140, "sigusr2", "stopped by SIGUSR2"},
-    {141, "sigpipe", "broken pipe (SIGPIPE)"},
-    {138, "sigusr1", "stopped by SIGUSR1 (no --gains to reload)"},
-    {142, "sigalrm", "stopped by SIGALRM"},
-    {154, "sigvtalrm", "stopped by SIGVTALRM"},
-    {155, "sigprof", "stopped by SIGPROF"},
-    {152, "sigxcpu", "CPU time limit (SIGXCPU)"},
-    {153, "sigxfsz", "file size limit (SIGXFSZ)"},
-    {26, "parent_ended", "the process that started the run ended"},
+#define X(e, name, code, message) {code, name, message},
+    LFJC_STOP_CAUSES
+#undef X
 };
 
 static sup_extras extras;

@@ -4,41 +4,14 @@
 #define LFJC_FW_SUPERVISOR_H
 
 #include "lfjc_api.h"
+#include "lfjc_stop_causes.h"
 
+/* The stop causes, in the order of lfjc/core/stop_causes.py (generated: lfjc_stop_causes.h,
+ * with each one's exit_reason, exit code and message). The board sends the index. */
 typedef enum {
-    FW_RUNNING = 0,        /* no stop requested */
-    FW_COMPLETED,          /* duration reached */
-    FW_POSITION_LIMIT,     /* |x_c| or |x_jc| beyond LFJC_POSITION_LIMIT */
-    FW_SENSOR_NONFINITE,   /* NaN/Inf in a measured position or velocity */
-    FW_SENSOR_JUMP,        /* position moved more in one sample than the cart can */
-    FW_SENSOR_STUCK,       /* cart encoder frozen while the motor is driven */
-    FW_CONTROLLER_ERROR,   /* lfjc_<ctrl>_step returned non-zero (not LFJC_ERR_NONFINITE) */
-    FW_CONTROLLER_NONFINITE, /* LFJC_ERR_NONFINITE from the controller, or NaN/Inf volts */
-    FW_DAQ_READ_ERROR,
-    FW_DAQ_WRITE_ERROR,
-    FW_WATCHDOG_EXPIRED,   /* the board watchdog expired before a reload */
-    FW_WATCHDOG_ERROR,     /* the watchdog could not be armed or reloaded */
-    FW_FILTER_ERROR,       /* lfjc_vfilter_* returned non-zero */
-    FW_CONTROLLER_INIT_ERROR,
-    FW_DAQ_OPEN_ERROR,
-    FW_LOG_ERROR,          /* log could not be written (the run itself may be fine) */
-    FW_SIGINT,
-    FW_SIGTERM,
-    FW_SIGHUP,
-    FW_BRAKING_ZONE,       /* coasting at 0 V from here would carry a cart past the limit */
-    FW_VOLTAGE_RMS,        /* running RMS of the motor voltage above the motor's rating */
-    FW_ESTOP,              /* limit-switch / E-stop input tripped */
-    FW_OVERRUN,            /* too many overruns (loop.c: consecutive or total limit) */
-    FW_SIGQUIT,            /* the other catchable ways a process is told to end: each is a stop */
-    FW_SIGUSR2,
-    FW_SIGPIPE,
-    FW_SIGUSR1,            /* without --gains (with it, SIGUSR1 reloads them) */
-    FW_SIGALRM,
-    FW_SIGVTALRM,
-    FW_SIGPROF,
-    FW_SIGXCPU,
-    FW_SIGXFSZ,
-    FW_SIGPARENT,          /* the parent of --stop-with-parent ended */
+#define X(e, name, code, message) e,
+    LFJC_STOP_CAUSES
+#undef X
     FW_N_CAUSES
 } fw_cause;
 

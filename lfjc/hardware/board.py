@@ -40,7 +40,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from lfjc.core import link_schema
+from lfjc.core import link_schema, stop_causes
 from lfjc.core.config import PROJECT_ROOT
 from lfjc.hardware.harness import HarnessError, build_error_line, image_size, make_images
 
@@ -90,18 +90,9 @@ CART_OUT_OPEN, CART_OUT_FINAL, CART_OUT_FAULT = 1, 2, 4
 CART_IN_NAN = 1
 
 
-def _read_causes() -> tuple:
-    """``fw_cause`` of firmware_harness/src/supervisor.h as ``(exit_reason, exit code)`` in enum
-    order, read from the table of supervisor.c that the board image is built with (one
-    definition: the board sends the enum index)."""
-    src = FW_DIR.parent / "src" / "supervisor.c"
-    rows = re.findall(r'^\s*\{(\d+), "([a-z_]+)", "', src.read_text(), re.M)
-    if not rows:
-        raise RuntimeError(f"{src}: no stop-cause table")
-    return tuple((name, int(code)) for code, name in rows)
-
-
-CAUSES = _read_causes()
+# fw_cause (the board sends its index): (exit_reason, exit code) in enum order, from the one
+# definition the image is built from (lfjc.core.stop_causes, emitted as lfjc_stop_causes.h).
+CAUSES = tuple((c.name, c.exit_code) for c in stop_causes.CAUSES)
 CAUSE_INDEX = {name: i for i, (name, _) in enumerate(CAUSES)}
 
 
@@ -659,9 +650,9 @@ def write_run(res: SerialRun, log: Path, controller: str, reference: str, freque
         stop_step = end["stop_step"] if end["stop_step"] >= 0 else None
         if steps != end["steps"]:
             detail = detail or f"the board sent {end['steps']} rows, {steps} arrived"
-            exit_reason, exit_code = "log_error", 5
+            exit_reason, exit_code = "log_error", stop_causes.BY_NAME["log_error"].exit_code
     else:
-        exit_reason, exit_code = "daq_read_error", 16
+        exit_reason, exit_code = "daq_read_error", stop_causes.BY_NAME["daq_read_error"].exit_code
         detail = res.detail or "the serial link ended without an end frame"
         last_voltage = None
         stop_step = steps
