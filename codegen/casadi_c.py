@@ -73,6 +73,28 @@ def to_single(src: str) -> str:
     return "".join(out)
 
 
+# CasADi's fmax/fmin helpers call the C library (on a Cortex-M4F newlib's fmaxf/fminf: about
+# 30 instructions a call, 24 calls in AGDI's step). Replaced by a compare-and-select with the
+# C library's result in every case, as glibc and CasADi's own evaluation give it: x when x is
+# not beyond y (a tie of -0 and +0 included: x) or y is NaN, else y (so a NaN x gives y).
+_MINMAX = re.compile(
+    r"casadi_real casadi_(fmax|fmin)\(casadi_real x, casadi_real y\) \{\n"
+    r"/\* Pre-c99 compatibility \*/\n#if __STDC_VERSION__ < 199901L\n  return x[<>]y \? x : y;\n"
+    r"#else\n  return f(?:max|min)\(x, y\);\n#endif\n\}\n")
+
+
+def _inline_minmax(src: str) -> str:
+    def repl(m):
+        op = ">=" if m.group(1) == "fmax" else "<="
+        return (f"casadi_real casadi_{m.group(1)}(casadi_real x, casadi_real y) {{\n"
+                f"/* lfjc: compare and select, the C library's {m.group(1)} exactly (lfjc.codegen.casadi_c) */\n"
+                f"  return (x {op} y || y != y) ? x : y;\n}}\n")
+    out, n = _MINMAX.subn(repl, src)
+    if ("casadi_fmax(casadi_real" in src or "casadi_fmin(casadi_real" in src) and n == 0:
+        raise RuntimeError("CasADi's fmax/fmin helpers are not in the expected form: update _MINMAX")
+    return out
+
+
 def casadi_sources(stem: str, functions, real: str = "double") -> dict[str, str]:
     """``{stem.c: text, stem.h: text}``: CasADi's C for ``functions`` (all in one file).
 
@@ -87,6 +109,7 @@ def casadi_sources(stem: str, functions, real: str = "double") -> dict[str, str]
     with tempfile.TemporaryDirectory(prefix="lfjc-casadi-") as tmp:
         cg.generate(tmp + os.sep)
         files = {name: Path(tmp, name).read_text(encoding="utf-8") for name in (f"{stem}.c", f"{stem}.h")}
+    files[f"{stem}.c"] = _inline_minmax(files[f"{stem}.c"])
     if real == "float":
         files = {name: to_single(text) for name, text in files.items()}
     return files

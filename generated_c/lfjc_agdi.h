@@ -66,7 +66,7 @@ extern "C" {
 /* Structure of the runtime-gain functions: SHA-256 of the gain names and of
  * lfjc_agdi_p_casadi.c (unchanged by a gain edit). Gains made for another structure must be
  * refused. */
-#define LFJC_AGDI_STRUCTURE_SHA256 "d21634b60b828c7751f01d805f7c719f0cf17ef3aa6bd32f6b9f1c0bc0438d04"
+#define LFJC_AGDI_STRUCTURE_SHA256 "d339f4aa0a3459229e40cff19358f2ea51d9afb8dd54b4b2f9871c6046a1c99e"
 
 typedef struct { lfjc_real z[LFJC_AGDI_NZ]; } lfjc_agdi_state;
 

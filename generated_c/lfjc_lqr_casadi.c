@@ -67,21 +67,13 @@ casadi_real casadi_fabs(casadi_real x) {
 #endif
 
 casadi_real casadi_fmax(casadi_real x, casadi_real y) {
-/* Pre-c99 compatibility */
-#if __STDC_VERSION__ < 199901L
-  return x>y ? x : y;
-#else
-  return fmax(x, y);
-#endif
+/* lfjc: compare and select, the C library's fmax exactly (lfjc.codegen.casadi_c) */
+  return (x >= y || y != y) ? x : y;
 }
 
 casadi_real casadi_fmin(casadi_real x, casadi_real y) {
-/* Pre-c99 compatibility */
-#if __STDC_VERSION__ < 199901L
-  return x<y ? x : y;
-#else
-  return fmin(x, y);
-#endif
+/* lfjc: compare and select, the C library's fmin exactly (lfjc.codegen.casadi_c) */
+  return (x <= y || y != y) ? x : y;
 }
 
 /* Configuration this file was compiled with */

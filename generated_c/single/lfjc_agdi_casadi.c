@@ -73,21 +73,13 @@ casadi_real casadi_fabs(casadi_real x) {
 casadi_real casadi_sign(casadi_real x) { return x<0 ? -1 : x>0 ? 1 : x;}
 
 casadi_real casadi_fmax(casadi_real x, casadi_real y) {
-/* Pre-c99 compatibility */
-#if __STDC_VERSION__ < 199901L
-  return x>y ? x : y;
-#else
-  return fmaxf(x, y);
-#endif
+/* lfjc: compare and select, the C library's fmax exactly (lfjc.codegen.casadi_c) */
+  return (x >= y || y != y) ? x : y;
 }
 
 casadi_real casadi_fmin(casadi_real x, casadi_real y) {
-/* Pre-c99 compatibility */
-#if __STDC_VERSION__ < 199901L
-  return x<y ? x : y;
-#else
-  return fminf(x, y);
-#endif
+/* lfjc: compare and select, the C library's fmin exactly (lfjc.codegen.casadi_c) */
+  return (x <= y || y != y) ? x : y;
 }
 
 casadi_real casadi_sq(casadi_real x) { return x*x;}

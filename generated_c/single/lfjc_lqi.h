@@ -45,7 +45,7 @@ extern "C" {
 /* Structure of the runtime-gain functions: SHA-256 of the gain names and of
  * lfjc_lqi_p_casadi.c (unchanged by a gain edit). Gains made for another structure must be
  * refused. */
-#define LFJC_LQI_STRUCTURE_SHA256 "1c768dda2f404f53a70f97015518cf83a24b71067b23acaca42677a7c10ee88d"
+#define LFJC_LQI_STRUCTURE_SHA256 "36128302e6b58829d84b786b9eb0ac2b8bde18f9dcc4a4fd7b0620af752573b3"
 
 typedef struct { lfjc_real z[LFJC_LQI_NZ]; } lfjc_lqi_state;
 

@@ -54,21 +54,13 @@ extern "C" {
 #endif
 
 casadi_real casadi_fmax(casadi_real x, casadi_real y) {
-/* Pre-c99 compatibility */
-#if __STDC_VERSION__ < 199901L
-  return x>y ? x : y;
-#else
-  return fmaxf(x, y);
-#endif
+/* lfjc: compare and select, the C library's fmax exactly (lfjc.codegen.casadi_c) */
+  return (x >= y || y != y) ? x : y;
 }
 
 casadi_real casadi_fmin(casadi_real x, casadi_real y) {
-/* Pre-c99 compatibility */
-#if __STDC_VERSION__ < 199901L
-  return x<y ? x : y;
-#else
-  return fminf(x, y);
-#endif
+/* lfjc: compare and select, the C library's fmin exactly (lfjc.codegen.casadi_c) */
+  return (x <= y || y != y) ? x : y;
 }
 
 /* Configuration this file was compiled with */
