@@ -31,6 +31,7 @@ struct link_hello {
     float rms_window_s;        /* its time constant */
     uint32_t reset_flags;      /* RCC_CSR's reset flags (bits 24-31) as found at start, then cleared (0 in emulation: QEMU models no RCC) */
     uint32_t stack_size;       /* bytes of RAM reserved for the stack (its high-water mark: link_end) */
+    uint32_t estop_input;      /* 1: an E-stop input is checked every sample (board: PB5 pulled up, open = stop; emulation: the virtual cart's flag), 0: none */
 };
 
 struct link_end {
@@ -68,7 +69,7 @@ struct link_fault {
 };
 
 /* The layouts the host reads: sizes and offsets, no padding. */
-typedef char link_hello_size[(sizeof(struct link_hello) == 168u) ? 1 : -1];
+typedef char link_hello_size[(sizeof(struct link_hello) == 172u) ? 1 : -1];
 typedef char link_hello_magic_at[(offsetof(struct link_hello, magic) == 0u) ? 1 : -1];
 typedef char link_hello_io_at[(offsetof(struct link_hello, io) == 8u) ? 1 : -1];
 typedef char link_hello_output_at[(offsetof(struct link_hello, output) == 12u) ? 1 : -1];
@@ -90,6 +91,7 @@ typedef char link_hello_rms_limit_v_at[(offsetof(struct link_hello, rms_limit_v)
 typedef char link_hello_rms_window_s_at[(offsetof(struct link_hello, rms_window_s) == 156u) ? 1 : -1];
 typedef char link_hello_reset_flags_at[(offsetof(struct link_hello, reset_flags) == 160u) ? 1 : -1];
 typedef char link_hello_stack_size_at[(offsetof(struct link_hello, stack_size) == 164u) ? 1 : -1];
+typedef char link_hello_estop_input_at[(offsetof(struct link_hello, estop_input) == 168u) ? 1 : -1];
 typedef char link_end_size[(sizeof(struct link_end) == 60u) ? 1 : -1];
 typedef char link_end_cause_at[(offsetof(struct link_end, cause) == 0u) ? 1 : -1];
 typedef char link_end_exit_code_at[(offsetof(struct link_end, exit_code) == 4u) ? 1 : -1];

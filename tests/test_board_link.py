@@ -134,7 +134,7 @@ class FakeLink(board.Link):
         if words == ["hello"]:
             b.queue.append(("H", board.HELLO.pack(board.LINK_MAGIC, 2, 1, 4, 20, 0, 1000, 1e-3, 10 ** 9, 0, ZERO,
                                                   20 / 4096, 0.0, ",".join(CONTROLLERS).encode(), b"0" * 64, 250,
-                                                  1.5, 6.0, 10.0, 0, 16384)))
+                                                  1.5, 6.0, 10.0, 0, 16384, 1)))
         elif words == ["status"]:
             b.queue.append(("S", board.STATUS.pack(0, ZERO, 250, 0, -1, *board.END.unpack(bytes(board.END.size)))))
         elif words and words[0] in ("ctrl", "ref", "start"):
@@ -353,3 +353,47 @@ def test_the_stop_causes_are_one_table_the_harness_and_the_host_read_alike(tmp_p
     assert board.CAUSES == tuple((n, int(c)) for n, c, _ in rows)
     assert board.CAUSES[board.CAUSE_INDEX["sigpipe"]] == ("sigpipe", 141)
     assert len({c.name for c in stop_causes.CAUSES}) == len(stop_causes.CAUSES)
+
+
+_ESTOP_MAIN = r"""
+#include <stdint.h>
+#include <stdio.h>
+#include "io.h"
+#define N 64
+static uint32_t addr[N], val[N];
+static int n;
+static uint32_t *slot(uint32_t a)
+{
+    int i;
+    for (i = 0; i < n; i++)
+        if (addr[i] == a)
+            return &val[i];
+    addr[n] = a;
+    val[n] = 0xFFFFFFFFu;   /* reset values are not relied on: every bit set */
+    return &val[n++];
+}
+volatile uint32_t *fake_reg(uint32_t a) { return slot(a); }
+int main(void)
+{
+    const uint32_t gpiob = 0x40020400u;
+    int closed, open;
+    (void)io_init();
+    *slot(gpiob + 0x10u) = ~(1u << 5);   /* IDR: PB5 held low by a closed switch */
+    closed = io_estop_tripped(NULL);
+    *slot(gpiob + 0x10u) = 1u << 5;      /* open: the pull-up reads high */
+    open = io_estop_tripped(NULL);
+    printf("%u %u %d %d\n", (unsigned)((*slot(gpiob) >> 10) & 3u), (unsigned)((*slot(gpiob + 0x0Cu) >> 10) & 3u),
+           closed, open);
+    return 0;
+}
+"""
+
+
+@_need_gcc
+def test_the_estop_input_is_pb5_pulled_up_and_open_means_stop(tmp_path):
+    """io_init against a fake register block (every bit set before): PB5 becomes an input
+    (MODER 00) with its pull-up (PUPDR 01); io_estop_tripped reads 0 while a normally-closed
+    switch holds it low and 1 once it opens (a pressed switch or a cut wire)."""
+    exe = _compile(tmp_path, "estop", _ESTOP_MAIN, fake_regs=True)
+    out = subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout.split()
+    assert out == ["0", "1", "0", "1"], out

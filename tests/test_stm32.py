@@ -216,6 +216,21 @@ def test_a_non_finite_measurement_stops_at_the_zero_volt_code(build):
     assert _last_write(record) == (ZERO, board.CART_OUT_FINAL)
 
 
+@pytest.mark.slow
+def test_an_open_estop_input_stops_the_run_at_the_zero_volt_code(build):
+    """The board's E-stop input (the virtual cart's flag in emulation, PB5 on the board) is
+    checked by the shared supervisor every sample, as the host harness checks its digital line."""
+    with _emulation(build, estop_at=300) as emu:
+        res = board.run_serial(emu.port, "agdi", "square", 0.2, 0.02, 2000)
+        record = emu.stop()
+    e = res.end
+    assert res.hello.estop_input
+    assert board.CAUSES[e["cause"]][0] == "estop" and e["exit_code"] == 24
+    # as on the host: the stopping sample's row is logged, with the stop's 0 V
+    assert e["stop_step"] == 300 and e["steps"] == 301 and res.rows[-1][0] == 300
+    assert _last_write(record) == (ZERO, board.CART_OUT_FINAL)
+
+
 def test_a_cpu_fault_drives_the_zero_volt_code(build):
     with _emulation(build) as emu:
         res = board.run_serial(emu.port, "agdi", "square", 0.2, 0.02, 100000, commands=["crash"])

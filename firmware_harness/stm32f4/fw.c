@@ -76,7 +76,9 @@ typedef char host_timeout_in_range[
  * host harness turns them on from a --rig profile, whose values come from the config's
  * [rig] section; the board has no profile file, so they are build constants with the
  * shipped [rig] defaults (configs/lfjc_default.toml), -D to change them (0 turns the RMS
- * limit or the braking zone off). The hello frame reports them. No E-stop input is wired. */
+ * limit or the braking zone off). The hello frame reports them. The E-stop input
+ * (LFJC_SUP_ESTOP, on by default: io_estop_tripped, PB5 pulled up, open = stop) stops a
+ * run as `estop`; a board without a switch needs PB5 tied to ground to run, or -DLFJC_SUP_ESTOP=0. */
 #ifndef LFJC_SUP_BRAKING_ZONE
 #define LFJC_SUP_BRAKING_ZONE 1
 #endif
@@ -89,8 +91,11 @@ typedef char host_timeout_in_range[
 #ifndef LFJC_SUP_RMS_WINDOW_S
 #define LFJC_SUP_RMS_WINDOW_S 10.0
 #endif
+#ifndef LFJC_SUP_ESTOP
+#define LFJC_SUP_ESTOP 1
+#endif
 static const sup_extras rig_checks = {LFJC_SUP_BRAKING_ZONE, LFJC_SUP_BRAKING_MARGIN, LFJC_SUP_RMS_LIMIT_V,
-                                      LFJC_SUP_RMS_WINDOW_S, NULL, NULL};
+                                      LFJC_SUP_RMS_WINDOW_S, LFJC_SUP_ESTOP ? io_estop_tripped : NULL, NULL};
 
 /* ---- runtime gains (build option LFJC_RUNTIME_GAINS) ---------------------------------- */
 #ifdef LFJC_RUNTIME_GAINS
@@ -490,6 +495,7 @@ static void send_hello(void)
     h.rms_window_s = (float)rig_checks.rms_window_s;
     h.reset_flags = reset_flags;
     h.stack_size = fw_stack_size();
+    h.estop_input = rig_checks.estop != NULL;
     tx_frame_main(LINK_HELLO, &h, sizeof h);
 }
 

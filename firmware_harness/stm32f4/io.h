@@ -14,6 +14,10 @@ uint32_t io_init(void);
 /* RCC_CSR's reset flags (bits 24-31) as the reset left them, then cleared (RMVF) so the next
  * reset reports only its own cause; call before io_init. 0 in emulation (no RCC model). */
 uint32_t io_reset_flags(void);
+/* The E-stop input (sup_extras.estop): 1 when open (tripped), 0 when closed. Board: PB5, an
+ * input with its pull-up, wired through a normally-closed switch to ground, so that a
+ * pressed switch or a cut wire reads high. Emulation: the virtual cart's CART_IN_ESTOP. */
+int io_estop_tripped(void *ctx);
 /* Clock of the host link's USART2 (APB1), Hz. */
 uint32_t io_apb1_hz(void);
 /* Timer clock of TIM3 and its prescaler/auto-reload for rate_hz; 0 if not exact. */

@@ -145,6 +145,9 @@ uint32_t io_init(void)
     encoder_init(TIM2_BASE);
     encoder_init(TIM5_BASE);
 
+    /* E-stop: PB5 an input with its pull-up (a normally-closed switch to ground holds it low) */
+    GPIO_PUPDR(GPIOB_BASE) = (GPIO_PUPDR(GPIOB_BASE) & ~(3u << (2u * 5u))) | (GPIO_PULL_UP << (2u * 5u));
+    pin_mode(GPIOB_BASE, 5u, GPIO_MODE_IN, 0u);
     pin_mode(GPIOA_BASE, 2u, GPIO_MODE_AF, 7u);             /* USART2_TX */
     pin_mode(GPIOA_BASE, 3u, GPIO_MODE_AF, 7u);             /* USART2_RX */
 
@@ -227,6 +230,12 @@ void io_safe_output(void)
 }
 
 void io_amp_enable(int on) { pin_write(GPIOB_BASE, 0u, on); }
+
+int io_estop_tripped(void *ctx)
+{
+    (void)ctx;
+    return (int)((GPIO_IDR(GPIOB_BASE) >> 5) & 1u);
+}
 
 uint32_t io_reset_flags(void)
 {

@@ -31,6 +31,7 @@ static volatile int bad;            /* a frame failed its checksum or sequence *
 static volatile uint8_t expect;     /* seq of the next frame */
 static volatile int32_t rx_counts[2];
 static volatile int rx_nan;
+static volatile int rx_estop;   /* the virtual cart reports its E-stop input open */
 static uint8_t rx_buf[sizeof(struct cart_in)];
 static unsigned rx_len;
 
@@ -155,6 +156,7 @@ static int32_t le32(const uint8_t *p)
  * is QEMU's yield to its CPU loop, which lets its I/O thread deliver the cart's answer.
  * (On silicon this loop does not exist: the encoders are read directly.) */
 uint32_t io_reset_flags(void) { return 0; }   /* QEMU's netduinoplus2 models no RCC */
+int io_estop_tripped(void *ctx) { (void)ctx; return rx_estop; }
 uint32_t io_worst_wait(void) { return worst_wait; }
 void io_reset_stats(void) { worst_wait = 0; }
 
@@ -180,6 +182,7 @@ int io_poll(void)
                 rx_counts[0] = le32(&rx_buf[2]);
                 rx_counts[1] = le32(&rx_buf[6]);
                 rx_nan = (rx_buf[10] & CART_IN_NAN) != 0;
+                rx_estop = (rx_buf[10] & CART_IN_ESTOP) != 0;
                 ready = 1;
                 if (TIM_CNT(TIM5_BASE) - t_write > worst_wait)
                     worst_wait = TIM_CNT(TIM5_BASE) - t_write;

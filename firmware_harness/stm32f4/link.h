@@ -70,6 +70,7 @@ struct link_row_head {
 #define CART_OUT_FINAL 0x02u  /* the run's closing 0 V write: no answer */
 #define CART_OUT_FAULT 0x04u  /* written by a fault handler: no answer */
 #define CART_IN_NAN    0x01u  /* test tap: the converted cart position of this sample is NaN */
+#define CART_IN_ESTOP  0x02u  /* the virtual cart's E-stop input is open (tripped) from this sample */
 
 struct cart_out {             /* 6 bytes on the wire */
     uint8_t sync, seq;

@@ -118,6 +118,9 @@
 #define GPIO_BSRR(b)    REG32((b) + 0x18u)
 #define GPIO_AFRL(b)    REG32((b) + 0x20u)
 #define GPIO_AFRH(b)    REG32((b) + 0x24u)
+#define GPIO_IDR(b)     REG32((b) + 0x10u)
+#define GPIO_MODE_IN     0u
+#define GPIO_PULL_UP     1u
 #define GPIO_MODE_OUT    1u
 #define GPIO_MODE_AF     2u
 #define GPIO_MODE_ANALOG 3u

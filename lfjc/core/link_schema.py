@@ -42,6 +42,8 @@ FRAMES: dict[str, tuple] = {
         ("reset_flags", "uint32_t", 1, "RCC_CSR's reset flags (bits 24-31) as found at start, then cleared "
                                        "(0 in emulation: QEMU models no RCC)"),
         ("stack_size", "uint32_t", 1, "bytes of RAM reserved for the stack (its high-water mark: link_end)"),
+        ("estop_input", "uint32_t", 1, "1: an E-stop input is checked every sample (board: PB5 pulled up, "
+                                       "open = stop; emulation: the virtual cart's flag), 0: none"),
     ),
     "end": (
         ("cause", "uint32_t", 1, "fw_cause of firmware_harness/src/supervisor.h"),

@@ -88,6 +88,7 @@ CART_IN = struct.Struct("<BBiiBB")
 CART_OUT_SYNC, CART_IN_SYNC = 0xC5, 0x3C
 CART_OUT_OPEN, CART_OUT_FINAL, CART_OUT_FAULT = 1, 2, 4
 CART_IN_NAN = 1
+CART_IN_ESTOP = 2
 
 
 # fw_cause (the board sends its index): (exit_reason, exit code) in enum order, from the one
@@ -357,6 +358,7 @@ class Hello:
     rms_window_s: float = 0.0
     reset_flags: int = 0            # RCC_CSR bits 24-31 at start (0 in emulation)
     stack_size: int = 0             # bytes reserved for the stack
+    estop_input: bool = False       # an E-stop input is checked every sample
 
     @property
     def reset_causes(self) -> tuple:
@@ -377,7 +379,7 @@ class Hello:
                    bool(v["runtime_gains"]), v["sample_rate_hz"], v["T_s"], v["stamp_hz"], v["cpu_hz"],
                    v["zero_code"], v["volts_per_code"], v["ref_offset"], tuple(names.split(",")) if names else (),
                    v["config_sha256"].decode(errors="replace"), v["host_timeout_ms"], v["braking_margin"],
-                   v["rms_limit_v"], v["rms_window_s"], v["reset_flags"], v["stack_size"])
+                   v["rms_limit_v"], v["rms_window_s"], v["reset_flags"], v["stack_size"], bool(v["estop_input"]))
 
 
 def check_controller(hello: Hello, controller: str) -> None:
@@ -726,13 +728,14 @@ def encoder_m_per_count(generated_dir: Path | None = None) -> float:
 
 
 def serve_cart(path: str, record: Path, generated_dir: Path | None = None, build_dir: Path | None = None,
-               mute_at: int = -1, nan_at: int = -1, ready=None) -> None:
+               mute_at: int = -1, nan_at: int = -1, ready=None, estop_at: int = -1) -> None:
     """The virtual cart on the emulation's cart link (QEMU's USART3 pipe chardev ``path``).
 
     Each output frame of sample k (a DAC code) is held for one period: the plant steps once
     under it and the encoder counts of sample k+1 go back, ``floor(x / K_enc + 0.5)`` as in
     the host harness's virtual cart. From sample ``mute_at`` on the cart stops answering;
-    the counts of sample ``nan_at`` carry the NaN test flag. On EOF the frames received are
+    the counts of sample ``nan_at`` carry the NaN test flag, those from sample ``estop_at`` on
+    the E-stop input open. On EOF the frames received are
     written to ``record`` (JSON)."""
     plant = Plant(generated_dir, build_dir)
     k_enc = encoder_m_per_count(generated_dir)
@@ -752,7 +755,7 @@ def serve_cart(path: str, record: Path, generated_dir: Path | None = None, build
 
     def counts_frame(kk: int) -> bytes:
         c = [int(math.floor(float(plant.x[i]) / k_enc + 0.5)) for i in (0, 1)]
-        flags = CART_IN_NAN if kk == nan_at else 0
+        flags = (CART_IN_NAN if kk == nan_at else 0) | (CART_IN_ESTOP if 0 <= estop_at <= kk else 0)
         body = struct.pack("<BBiiB", CART_IN_SYNC, kk & 0xFF, c[0], c[1], flags)
         return body + bytes([sum(body) & 0xFF])
 
@@ -808,7 +811,7 @@ class Emulation:
     cart received."""
 
     def __init__(self, elf: Path, generated_dir: Path | None = None, build_dir: Path | None = None,
-                 mute_at: int = -1, nan_at: int = -1, icount_shift: int = ICOUNT_SHIFT):
+                 mute_at: int = -1, nan_at: int = -1, icount_shift: int = ICOUNT_SHIFT, estop_at: int = -1):
         qemu = shutil.which("qemu-system-arm")
         if qemu is None:
             raise BoardError("the emulation needs qemu-system-arm: install qemu-system-arm (Debian package)")
@@ -830,7 +833,7 @@ class Emulation:
             self.cart = subprocess.Popen(
                 [sys.executable, "-m", "lfjc.hardware.board", "cart", str(d / "cart"), str(self.record),
                  "--generated", str(Path(generated_dir or GENERATED_DIR)), "--build", str(Path(build_dir or BUILD_DIR)),
-                 "--mute-at", str(mute_at), "--nan-at", str(nan_at)],
+                 "--mute-at", str(mute_at), "--nan-at", str(nan_at), "--estop-at", str(estop_at)],
                 stdin=subprocess.DEVNULL, stdout=subprocess.PIPE)
             # The FIFO's capacity must be set before the image writes to it.
             ready, _, _ = select.select([self.cart.stdout], [], [], 60.0)
@@ -938,6 +941,7 @@ def main(argv=None) -> int:
     c.add_argument("--build")
     c.add_argument("--mute-at", type=int, default=-1)
     c.add_argument("--nan-at", type=int, default=-1)
+    c.add_argument("--estop-at", type=int, default=-1)
     r = sub.add_parser("report", help="image sizes and the emulated run's timing (README numbers)")
     r.add_argument("--duration", type=float, default=10.0)
     a = ap.parse_args(argv)
@@ -951,7 +955,7 @@ def main(argv=None) -> int:
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
     try:
         serve_cart(a.path, Path(a.record), a.generated and Path(a.generated), a.build and Path(a.build),
-                   a.mute_at, a.nan_at, ready=lambda: print("ready", flush=True))
+                   a.mute_at, a.nan_at, ready=lambda: print("ready", flush=True), estop_at=a.estop_at)
     except (BoardError, OSError) as exc:
         print(f"lfjc.hardware.board cart: {exc}", file=sys.stderr)
         return 1
