@@ -31,11 +31,12 @@ def test_every_script_is_smoke_tested():
 
 
 @pytest.mark.slow
-def test_benchmark_scripts_run_in_smoke_mode(harness_build_dir):
+def test_benchmark_scripts_run_in_smoke_mode(harness_build_dir, stm32_images):
     env = {**os.environ, "LFJC_BENCH_SMOKE": "1"}
 
     def run(name):
-        extra = ["--build-dir", str(harness_build_dir)] if name == "scenario_agreement.py" else []
+        extra = {"scenario_agreement.py": ["--build-dir", str(harness_build_dir)],
+                 "host_kills.py": ["--build", str(stm32_images)]}.get(name, [])
         p = subprocess.run([sys.executable, str(BENCH / name), "--smoke", *extra], cwd=BENCH.parent, env=env,
                            capture_output=True, text=True, timeout=600)
         return name, p
