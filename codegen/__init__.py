@@ -10,6 +10,7 @@ Layout (``single/`` repeats everything with ``lfjc_real = float``)::
     lfjc_log_schema.h               the harness's log columns (lfjc.core.log_schema)
     lfjc_link_frames.h              the STM32F4 image's frames to the host (lfjc.core.link_schema)
     lfjc_stop_causes.h              why a run ends: cause, exit_reason, exit code (lfjc.core.stop_causes)
+    lfjc_rig_bounds.h               the [rig] intervals the harness's --rig parser checks (RigParams)
     lfjc_plant.{h,c}                lfjc_plant_step (virtual cart)
     lfjc_vfilter.{h,c}              velocity filter
     lfjc_reference.{h,c}            reference signals (square, sine) of lfjc.signals.reference
@@ -34,7 +35,7 @@ from pathlib import Path
 import casadi as ca
 
 from lfjc.core import link_schema, log_schema, stop_causes
-from lfjc.core.config import gain_rules
+from lfjc.core.config import gain_rules, rig_bounds_header
 from lfjc.codegen import wrappers
 from lfjc.codegen.casadi_c import CASADI_OPTIONS, casadi_sources
 from lfjc.codegen.cmake import cmake_files
@@ -106,7 +107,8 @@ def _tree_for(cfg, laws, groups, real: str, hashes=None) -> dict[str, str]:
     files = {"lfjc_api.h": wrappers.api_header(cfg, real, ca.__version__),
              "lfjc_log_schema.h": log_schema.c_header(),
              "lfjc_link_frames.h": link_schema.c_header(),
-             "lfjc_stop_causes.h": stop_causes.c_header()}
+             "lfjc_stop_causes.h": stop_causes.c_header(),
+             "lfjc_rig_bounds.h": rig_bounds_header()}
     for stem, functions in groups.items():
         files.update(casadi_sources(stem, functions, real))
     files["lfjc_plant.h"] = wrappers.plant_header(PARAM_NAMES, param_vector(cfg), real)

@@ -37,6 +37,7 @@ set(LFJC_GENERATED_PUBLIC_HEADERS
   lfjc_lqr.h
   lfjc_plant.h
   lfjc_reference.h
+  lfjc_rig_bounds.h
   lfjc_scenario.h
   lfjc_sensor.h
   lfjc_stop_causes.h

@@ -114,6 +114,8 @@ def test_single_precision_source_has_only_float_literals_and_float_math(tree):
         for i, line in enumerate(data.decode().splitlines(), 1):
             if line.lstrip().startswith(("/*", "*")):
                 continue
+            if re.match(r"#define LFJC_RIG_\w+_(LO|HI|RANGE) ", line):
+                continue  # the [rig] intervals of lfjc_rig_bounds.h: a --rig profile is read in double
             if re.match(r"#define LFJC_\w+_P_(LO|HI) ", line) or (in_bounds and line.startswith("    ")):
                 in_bounds = line.rstrip().endswith("\\")  # the gain rules' intervals: double on purpose
                 continue  # (checked in double by the harness, before the gains become lfjc_real)

@@ -10,6 +10,7 @@
 #include <string.h>
 
 #include "lfjc_api.h"
+#include "lfjc_rig_bounds.h"   /* generated: the config's [rig] intervals */
 
 void rig_profile_defaults(rig_profile *p)
 {
@@ -110,8 +111,8 @@ static int set_key(rig_profile *p, const char *k, const char *v, const char **wh
             return *why = "must be 1 to 31 characters", -1;
         strcpy(p->card_id, v);
     } else if (strcmp(k, "encoder_channels") == 0) {
-        if (parse_pair(v, 0, 63, pair) != 0 || pair[0] == pair[1])
-            return *why = "is not two different channels 0..63 as 'cart,joint'", -1;
+        if (parse_pair(v, LFJC_RIG_ENCODER_CHANNELS_LO, LFJC_RIG_ENCODER_CHANNELS_HI, pair) != 0 || pair[0] == pair[1])
+            return *why = "is not two different channels in " LFJC_RIG_ENCODER_CHANNELS_RANGE " as 'cart,joint'", -1;
         p->encoder_channel[0] = (unsigned)pair[0];
         p->encoder_channel[1] = (unsigned)pair[1];
     } else if (strcmp(k, "encoder_signs") == 0) {
@@ -120,24 +121,24 @@ static int set_key(rig_profile *p, const char *k, const char *v, const char **wh
         p->encoder_sign[0] = (int)pair[0];
         p->encoder_sign[1] = (int)pair[1];
     } else if (strcmp(k, "motor_channel") == 0) {
-        if (parse_long(v, 0, 63, &l) != 0)
-            return *why = "is not a channel 0..63", -1;
+        if (parse_long(v, LFJC_RIG_MOTOR_CHANNEL_LO, LFJC_RIG_MOTOR_CHANNEL_HI, &l) != 0)
+            return *why = "is not a channel in " LFJC_RIG_MOTOR_CHANNEL_RANGE, -1;
         p->motor_channel = (unsigned)l;
     } else if (strcmp(k, "motor_sign") == 0) {
         if (parse_long(v, -1, 1, &l) != 0 || !is_sign(l))
             return *why = "is not +1 or -1", -1;
         p->motor_sign = (int)l;
     } else if (strcmp(k, "amplifier_gain") == 0) {
-        if (parse_real(v, 0.1, 10.0, &d) != 0)
-            return *why = "is not a gain in [0.1, 10] (VoltPAQ: 1 or 3)", -1;
+        if (parse_real(v, LFJC_RIG_AMPLIFIER_GAIN_LO, LFJC_RIG_AMPLIFIER_GAIN_HI, &d) != 0)
+            return *why = "is not a gain in " LFJC_RIG_AMPLIFIER_GAIN_RANGE " (VoltPAQ: 1 or 3)", -1;
         p->amplifier_gain = d;
     } else if (strcmp(k, "dac_range") == 0) {
-        if (parse_real(v, 1.0, 50.0, &d) != 0)
-            return *why = "is not a range in [1, 50] V", -1;
+        if (parse_real(v, LFJC_RIG_DAC_RANGE_LO, LFJC_RIG_DAC_RANGE_HI, &d) != 0)
+            return *why = "is not a range in " LFJC_RIG_DAC_RANGE_RANGE " V", -1;
         p->dac_range = d;
     } else if (strcmp(k, "dac_bits") == 0) {
-        if (parse_long(v, 8, 24, &l) != 0)
-            return *why = "is not 8..24 bits", -1;
+        if (parse_long(v, LFJC_RIG_DAC_BITS_LO, LFJC_RIG_DAC_BITS_HI, &l) != 0)
+            return *why = "is not " LFJC_RIG_DAC_BITS_RANGE " bits", -1;
         p->dac_bits = (int)l;
     } else if (strcmp(k, "card_options") == 0) {
         if (strlen(v) >= sizeof p->card_options)
@@ -153,28 +154,28 @@ static int set_key(rig_profile *p, const char *k, const char *v, const char **wh
         else
             return *why = "is not split, read_write or board_clocked", -1;
     } else if (strcmp(k, "estop_line") == 0) {
-        if (parse_long(v, -1, 63, &l) != 0)
-            return *why = "is not a digital line 0..63 (or -1 for none)", -1;
+        if (parse_long(v, LFJC_RIG_ESTOP_LINE_LO, LFJC_RIG_ESTOP_LINE_HI, &l) != 0)
+            return *why = "is not a digital line in " LFJC_RIG_ESTOP_LINE_RANGE " (-1 for none)", -1;
         p->estop_line = (int)l;
     } else if (strcmp(k, "estop_active_level") == 0) {
-        if (parse_long(v, 0, 1, &l) != 0)
+        if (parse_long(v, LFJC_RIG_ESTOP_ACTIVE_LEVEL_LO, LFJC_RIG_ESTOP_ACTIVE_LEVEL_HI, &l) != 0)
             return *why = "is not 0 or 1", -1;
         p->estop_active_level = (int)l;
     } else if (strcmp(k, "rms_limit") == 0) {
-        if (parse_real(v, 0.0, 24.0, &d) != 0)
-            return *why = "is not in [0, 24] V (0 = off)", -1;
+        if (parse_real(v, LFJC_RIG_RMS_LIMIT_LO, LFJC_RIG_RMS_LIMIT_HI, &d) != 0)
+            return *why = "is not in " LFJC_RIG_RMS_LIMIT_RANGE " V (0 = off)", -1;
         p->rms_limit_v = d;
     } else if (strcmp(k, "rms_window") == 0) {
-        if (parse_real(v, 0.01, 3600.0, &d) != 0)
-            return *why = "is not in [0.01, 3600] s", -1;
+        if (parse_real(v, LFJC_RIG_RMS_WINDOW_LO, LFJC_RIG_RMS_WINDOW_HI, &d) != 0)
+            return *why = "is not in " LFJC_RIG_RMS_WINDOW_RANGE " s", -1;
         p->rms_window_s = d;
     } else if (strcmp(k, "braking_zone") == 0) {
         if (parse_long(v, 0, 1, &l) != 0)
             return *why = "is not 0 or 1", -1;
         p->braking_zone = (int)l;
     } else if (strcmp(k, "braking_margin") == 0) {
-        if (parse_real(v, 1.0, 10.0, &d) != 0)
-            return *why = "is not a factor in [1, 10]", -1;
+        if (parse_real(v, LFJC_RIG_BRAKING_MARGIN_LO, LFJC_RIG_BRAKING_MARGIN_HI, &d) != 0)
+            return *why = "is not a factor in " LFJC_RIG_BRAKING_MARGIN_RANGE, -1;
         p->braking_margin = d;
     } else if (strcmp(k, "encoder_offsets") == 0) {
         if (parse_pair(v, -2147483647L, 2147483647L, pair) != 0)

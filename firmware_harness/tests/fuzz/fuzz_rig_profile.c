@@ -1,10 +1,10 @@
 /* rig_profile_load and rig_profile_check (src/rig_profile.c) on the key=value file of
  * rig_profile.h, over the defaults (as main.c reads --rig). A file it accepts must leave
  * every field within what set_key declares (board of the three, card_id of 1 to 31
- * characters, two different encoder channels 0..63, signs +/-1, amplifier gain [0.1, 10],
- * DAC range [1, 50] V, 8..24 bits, card options < 256 characters, a known I/O mode, E-stop
- * line -1..63 and level 0/1, RMS limit [0, 24] V and window [0.01, 3600] s, braking zone
- * 0/1 and margin [1, 10], 32-bit encoder offsets); rig_profile_check then decides without
+ * characters, two different encoder channels, signs +/-1, card options < 256 characters, a
+ * known I/O mode, E-stop level 0/1, braking zone 0/1, 32-bit encoder offsets, and every
+ * bounded value within the config's interval of lfjc_rig_bounds.h: amplifier gain, DAC range
+ * and bits, channels, E-stop line, RMS limit and window, braking margin); rig_profile_check then decides without
  * an error of its own. A refused file (or profile) gets a one-line message. */
 #include <math.h>
 #include <stdlib.h>
@@ -12,6 +12,7 @@
 
 #include "fuzz.h"
 #include "lfjc_api.h"
+#include "lfjc_rig_bounds.h"   /* the config's [rig] intervals (generated from RigParams) */
 #include "rig_profile.h"
 
 #define ERRLEN 512
@@ -46,22 +47,28 @@ static void check_loaded(const rig_profile *p)
         fuzz_fail("card_id accepted");
     if (memchr(p->card_options, '\0', sizeof p->card_options) == NULL)
         fuzz_fail("card_options not NUL-terminated");
-    if (p->encoder_channel[0] > 63 || p->encoder_channel[1] > 63 || p->encoder_channel[0] == p->encoder_channel[1])
+    if (p->encoder_channel[0] > LFJC_RIG_ENCODER_CHANNELS_HI || p->encoder_channel[1] > LFJC_RIG_ENCODER_CHANNELS_HI ||
+        p->encoder_channel[0] == p->encoder_channel[1])
         fuzz_fail("encoder channels %u,%u accepted", p->encoder_channel[0], p->encoder_channel[1]);
     if ((p->encoder_sign[0] != 1 && p->encoder_sign[0] != -1) ||
         (p->encoder_sign[1] != 1 && p->encoder_sign[1] != -1) || (p->motor_sign != 1 && p->motor_sign != -1))
         fuzz_fail("signs %d,%d motor %d accepted", p->encoder_sign[0], p->encoder_sign[1], p->motor_sign);
-    if (p->motor_channel > 63)
+    if (p->motor_channel > LFJC_RIG_MOTOR_CHANNEL_HI)
         fuzz_fail("motor_channel %u accepted", p->motor_channel);
-    if (!in(p->amplifier_gain, 0.1, 10.0) || !in(p->dac_range, 1.0, 50.0) || p->dac_bits < 8 || p->dac_bits > 24)
+    if (!in(p->amplifier_gain, LFJC_RIG_AMPLIFIER_GAIN_LO, LFJC_RIG_AMPLIFIER_GAIN_HI) ||
+        !in(p->dac_range, LFJC_RIG_DAC_RANGE_LO, LFJC_RIG_DAC_RANGE_HI) || p->dac_bits < LFJC_RIG_DAC_BITS_LO ||
+        p->dac_bits > LFJC_RIG_DAC_BITS_HI)
         fuzz_fail("amplifier_gain %g dac_range %g dac_bits %d accepted", p->amplifier_gain, p->dac_range, p->dac_bits);
     if (p->io_mode != RIG_IO_SPLIT && p->io_mode != RIG_IO_READ_WRITE && p->io_mode != RIG_IO_BOARD_CLOCKED)
         fuzz_fail("io_mode %d", (int)p->io_mode);
-    if (p->estop_line < -1 || p->estop_line > 63 || (p->estop_active_level != 0 && p->estop_active_level != 1))
+    if (p->estop_line < LFJC_RIG_ESTOP_LINE_LO || p->estop_line > LFJC_RIG_ESTOP_LINE_HI ||
+        (p->estop_active_level != 0 && p->estop_active_level != 1))
         fuzz_fail("estop %d level %d accepted", p->estop_line, p->estop_active_level);
-    if (!in(p->rms_limit_v, 0.0, 24.0) || !in(p->rms_window_s, 0.01, 3600.0))
+    if (!in(p->rms_limit_v, LFJC_RIG_RMS_LIMIT_LO, LFJC_RIG_RMS_LIMIT_HI) ||
+        !in(p->rms_window_s, LFJC_RIG_RMS_WINDOW_LO, LFJC_RIG_RMS_WINDOW_HI))
         fuzz_fail("rms_limit %g rms_window %g accepted", p->rms_limit_v, p->rms_window_s);
-    if ((p->braking_zone != 0 && p->braking_zone != 1) || !in(p->braking_margin, 1.0, 10.0))
+    if ((p->braking_zone != 0 && p->braking_zone != 1) ||
+        !in(p->braking_margin, LFJC_RIG_BRAKING_MARGIN_LO, LFJC_RIG_BRAKING_MARGIN_HI))
         fuzz_fail("braking_zone %d margin %g accepted", p->braking_zone, p->braking_margin);
     if (p->encoder_offset[0] < -2147483647L || p->encoder_offset[0] > 2147483647L ||
         p->encoder_offset[1] < -2147483647L || p->encoder_offset[1] > 2147483647L ||
