@@ -105,6 +105,8 @@ static lfjc_real gains[CTRL_NP_LARGEST];
 static int n_gains;
 #endif
 
+static volatile uint32_t heartbeat;     /* main loop progress, checked by the interrupt */
+
 /* ---- transmit ring (frames to the host), filled by the interrupt and the main loop ----- */
 #define TX_SIZE 8192u    /* power of two */
 static uint8_t tx_ring[TX_SIZE];
@@ -156,11 +158,13 @@ static void mask_loop(int on)
     __asm__ volatile("msr basepri, %0" ::"r"(basepri) : "memory");
 }
 
-static void tx_frame_main(uint8_t type, const void *payload, uint32_t len)
+static int tx_frame_main(uint8_t type, const void *payload, uint32_t len)
 {
+    int rc;
     mask_loop(1);
-    (void)tx_frame(type, payload, len);
+    rc = tx_frame(type, payload, len);
     mask_loop(0);
+    return rc;
 }
 
 static void tx_text(uint8_t type, const char *text)
@@ -214,7 +218,18 @@ static struct {
     long quiet;                 /* samples since then */
     long last_rx_step;          /* that sample */
     uint32_t runs_ended;
+    uint32_t missed_in_a_row;   /* interrupts in a row that overran their period */
 } run;
+
+/* The overrun policy of the host harness (src/cli.h: FW_DEFAULT_MAX_CONSECUTIVE_OVERRUNS,
+ * FW_DEFAULT_MAX_OVERRUNS): a run whose interrupt overran its period this many times in a
+ * row, or this many times in all, ends as `overrun` at the 0 V code. */
+#ifndef LFJC_MAX_MISSED_IN_A_ROW
+#define LFJC_MAX_MISSED_IN_A_ROW 10u
+#endif
+#ifndef LFJC_MAX_MISSED
+#define LFJC_MAX_MISSED 1000u
+#endif
 
 static uint32_t host_timeout_ms = LFJC_HOST_TIMEOUT_MS;
 static struct link_end last_end;        /* the end frame of the last run that ended */
@@ -224,7 +239,6 @@ static uint32_t cpu_hz;
 static uint32_t reset_flags;   /* RCC_CSR's reset flags at start (hello frame) */
 uint32_t fw_stack_size(void);  /* startup.c: the stack's size and high-water mark */
 uint32_t fw_stack_used(void);
-static volatile uint32_t heartbeat;     /* main loop progress, checked by the interrupt */
 static uint32_t heartbeat_seen, heartbeat_age;
 
 static void end_run(fw_cause cause, long stop_step, uint32_t detail)
@@ -427,8 +441,15 @@ void tim3_irq(void)
         return;
     run.end.interrupts++;
     sample(t_entry);
-    if (TIM_SR(TIM3_BASE) & TIM_SR_UIF)
+    if (TIM_SR(TIM3_BASE) & TIM_SR_UIF) {
         run.end.missed++;   /* the next update event came before this handler returned */
+        run.missed_in_a_row++;
+        if (run.state == RUN_ACTIVE &&
+            (run.missed_in_a_row >= LFJC_MAX_MISSED_IN_A_ROW || run.end.missed >= LFJC_MAX_MISSED))
+            end_run(FW_OVERRUN, run.k, LINK_DETAIL_NONE);
+    } else {
+        run.missed_in_a_row = 0;
+    }
     {
         const uint32_t t_end = io_stamp();
         if (t_end - t_entry > run.end.worst_isr)
@@ -598,6 +619,7 @@ static void command(char *line)
             tx_text(LINK_ERR, "start: the reference reaches the position limit (no room for the braking zone)");
         else {
             memset(&run.end, 0, sizeof run.end);
+            run.missed_in_a_row = 0;
             io_reset_stats();
             run.end.stop_step = -1;
             run.end.last_code = IO_ZERO_CODE;
@@ -637,7 +659,11 @@ static void commands(void)
 {
     static link_line in;
     while (rx_tail != rx_head) {
-        char c = (char)rx_ring[rx_tail];
+        char c;
+        /* the byte is read after the index that published it: no reordering by the compiler
+         * (one core: the interrupt's stores are seen in program order) */
+        __asm__ volatile("" ::: "memory");
+        c = (char)rx_ring[rx_tail];
         int r;
         rx_tail = (rx_tail + 1u) & (RX_SIZE - 1u);
         r = link_line_feed(&in, c);
@@ -742,9 +768,13 @@ int main(void)
         if (run.state == RUN_ENDED) {
             run.end.worst_wait = io_worst_wait();
             run.end.stack_used = fw_stack_used();
-            tx_frame_main(LINK_END, &run.end, sizeof run.end);
-            last_end = run.end;
-            run.state = RUN_IDLE;
+            /* The end frame is never dropped: with the ring full (a host that stopped reading:
+             * exactly the log-error case) the run stays ended and the frame is tried again on
+             * every pass of this loop, which keeps the heartbeat and the commands going. */
+            if (tx_frame_main(LINK_END, &run.end, sizeof run.end) == 0) {
+                last_end = run.end;
+                run.state = RUN_IDLE;
+            }
         }
         tx_drain();
         /* PRIMASK, not BASEPRI: an interrupt that arrives between the test and the wfi

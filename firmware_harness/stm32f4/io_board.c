@@ -52,7 +52,9 @@ static int wait_set(volatile uint32_t *reg, uint32_t mask, uint32_t value)
 
 static uint32_t clock_init(void)
 {
-    RCC_CR |= RCC_CR_HSEBYP | RCC_CR_HSEON;
+    /* HSEBYP is writable only while the HSE is off (RM0390 6.3.1): set it, then HSEON */
+    RCC_CR |= RCC_CR_HSEBYP;
+    RCC_CR |= RCC_CR_HSEON;
     if (wait_set(&RCC_CR, RCC_CR_HSERDY, RCC_CR_HSERDY) != 0)
         return 0;
     RCC_PLLCFGR = RCC_PLLCFGR_PLLM(HSE_HZ / 1000000u) | RCC_PLLCFGR_PLLN(336u) | RCC_PLLCFGR_PLLP(2u) |
