@@ -74,9 +74,11 @@ def to_single(src: str) -> str:
 
 
 # CasADi's fmax/fmin helpers call the C library (on a Cortex-M4F newlib's fmaxf/fminf: about
-# 30 instructions a call, 24 calls in AGDI's step). Replaced by a compare-and-select with the
-# C library's result in every case, as glibc and CasADi's own evaluation give it: x when x is
-# not beyond y (a tie of -0 and +0 included: x) or y is NaN, else y (so a NaN x gives y).
+# 30 instructions a call). Replaced by a compare and select with the result CasADi's own
+# evaluation gives (the reference the generated C is verified against) for every finite,
+# infinite and quiet-NaN pair: x when x is not beyond y or y is NaN, else y (a NaN x gives y).
+# A tie of -0 and +0 gives x; there IEEE 754 leaves the zero's sign open and the C libraries
+# differ (glibc's and newlib's functions give y, gcc's inline expansion on x86-64 +0).
 _MINMAX = re.compile(
     r"casadi_real casadi_(fmax|fmin)\(casadi_real x, casadi_real y\) \{\n"
     r"/\* Pre-c99 compatibility \*/\n#if __STDC_VERSION__ < 199901L\n  return x[<>]y \? x : y;\n"
@@ -87,7 +89,7 @@ def _inline_minmax(src: str) -> str:
     def repl(m):
         op = ">=" if m.group(1) == "fmax" else "<="
         return (f"casadi_real casadi_{m.group(1)}(casadi_real x, casadi_real y) {{\n"
-                f"/* lfjc: compare and select, the C library's {m.group(1)} exactly (lfjc.codegen.casadi_c) */\n"
+                f"/* lfjc: compare and select, {m.group(1)} as CasADi evaluates it (lfjc.codegen.casadi_c) */\n"
                 f"  return (x {op} y || y != y) ? x : y;\n}}\n")
     out, n = _MINMAX.subn(repl, src)
     if ("casadi_fmax(casadi_real" in src or "casadi_fmin(casadi_real" in src) and n == 0:

@@ -520,16 +520,18 @@ LFJC_FMI2_API(fmi2Status) fmi2DoStep(fmi2Component c_, fmi2Real t, fmi2Real h, f
 
 LFJC_FMI2_API(fmi2Status) fmi2CancelStep(fmi2Component c) {{ return refuse(valid(c, ""), "fmi2CancelStep", "steps are not asynchronous"); }}
 
+/* The status queries are for asynchronous steps, which this FMU does not run: a status it
+ * cannot give is fmi2Discard (the instance stays usable), not fmi2Error. */
 LFJC_FMI2_API(fmi2Status) fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *v)
-{{ (void)s; (void)v; return refuse(valid(c, ""), "fmi2GetStatus", "steps are not asynchronous"); }}
+{{ (void)c; (void)s; (void)v; return fmi2Discard; }}
 LFJC_FMI2_API(fmi2Status) fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *v)
-{{ (void)s; (void)v; return refuse(valid(c, ""), "fmi2GetRealStatus", "steps are not asynchronous"); }}
+{{ (void)c; (void)s; (void)v; return fmi2Discard; }}
 LFJC_FMI2_API(fmi2Status) fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *v)
-{{ (void)s; (void)v; return refuse(valid(c, ""), "fmi2GetIntegerStatus", "steps are not asynchronous"); }}
+{{ (void)c; (void)s; (void)v; return fmi2Discard; }}
 LFJC_FMI2_API(fmi2Status) fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *v)
-{{ (void)s; (void)v; return refuse(valid(c, ""), "fmi2GetBooleanStatus", "steps are not asynchronous"); }}
+{{ (void)c; (void)s; (void)v; return fmi2Discard; }}
 LFJC_FMI2_API(fmi2Status) fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *v)
-{{ (void)s; (void)v; return refuse(valid(c, ""), "fmi2GetStringStatus", "steps are not asynchronous"); }}
+{{ (void)c; (void)s; (void)v; return fmi2Discard; }}
 
 LFJC_FMI2_API(fmi2Status) fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *s)
 {{ (void)s; return refuse(valid(c, ""), "fmi2GetFMUstate", "not supported"); }}

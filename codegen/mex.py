@@ -76,9 +76,11 @@ static void describe(int nlhs, mxArray *plhs[], const mxArray *what)
 {{
     char key[16];
     double nz = NZ;
-    if (nlhs > 1 || mxGetString(what, key, sizeof key) != 0)
-        mexErrMsgIdAndTxt("lfjc:args", "lfjc_{n}: one of 'diag_names', 'param_names', 'gains', 'nz' "
+    if (nlhs > 1)
+        mexErrMsgIdAndTxt("lfjc:args", "lfjc_{n}: a query ('diag_names', 'param_names', 'gains', 'nz') "
                           "gives one output");
+    if (mxGetString(what, key, sizeof key) != 0)
+        mexErrMsgIdAndTxt("lfjc:args", "lfjc_{n}: unknown query (diag_names, param_names, gains, nz)");
     if (strcmp(key, "diag_names") == 0)
         plhs[0] = names(lfjc_{n}_diag_names, ND);
     else if (strcmp(key, "param_names") == 0)

@@ -54,7 +54,7 @@ extern "C" {
 /* Structure of the runtime-gain functions: SHA-256 of the gain names and of
  * lfjc_gdi_p_casadi.c (unchanged by a gain edit). Gains made for another structure must be
  * refused. */
-#define LFJC_GDI_STRUCTURE_SHA256 "b730b55334a0540d19f7d934a609857d15ba82a97894832619021dcdb64790bd"
+#define LFJC_GDI_STRUCTURE_SHA256 "e09048d07acc1c2bd86f78adc9b33fecc21ef49ffb6645e9719fbb01fd67b75f"
 
 typedef struct { lfjc_real z[LFJC_GDI_NZ]; } lfjc_gdi_state;
 

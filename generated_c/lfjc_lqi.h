@@ -45,7 +45,7 @@ extern "C" {
 /* Structure of the runtime-gain functions: SHA-256 of the gain names and of
  * lfjc_lqi_p_casadi.c (unchanged by a gain edit). Gains made for another structure must be
  * refused. */
-#define LFJC_LQI_STRUCTURE_SHA256 "36128302e6b58829d84b786b9eb0ac2b8bde18f9dcc4a4fd7b0620af752573b3"
+#define LFJC_LQI_STRUCTURE_SHA256 "5ea467731944008870283f52777eaa18a2a30d01720f49ed4204724e0e8b3e9a"
 
 typedef struct { lfjc_real z[LFJC_LQI_NZ]; } lfjc_lqi_state;
 

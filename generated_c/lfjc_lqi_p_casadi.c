@@ -69,12 +69,12 @@ casadi_real casadi_fabs(casadi_real x) {
 #endif
 
 casadi_real casadi_fmax(casadi_real x, casadi_real y) {
-/* lfjc: compare and select, the C library's fmax exactly (lfjc.codegen.casadi_c) */
+/* lfjc: compare and select, fmax as CasADi evaluates it (lfjc.codegen.casadi_c) */
   return (x >= y || y != y) ? x : y;
 }
 
 casadi_real casadi_fmin(casadi_real x, casadi_real y) {
-/* lfjc: compare and select, the C library's fmin exactly (lfjc.codegen.casadi_c) */
+/* lfjc: compare and select, fmin as CasADi evaluates it (lfjc.codegen.casadi_c) */
   return (x <= y || y != y) ? x : y;
 }
 

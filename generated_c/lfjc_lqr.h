@@ -45,7 +45,7 @@ extern "C" {
 /* Structure of the runtime-gain functions: SHA-256 of the gain names and of
  * lfjc_lqr_p_casadi.c (unchanged by a gain edit). Gains made for another structure must be
  * refused. */
-#define LFJC_LQR_STRUCTURE_SHA256 "6470d60338fbca5acbf0929230b1e746287644b54db1bc9ff29e32e1f9987b72"
+#define LFJC_LQR_STRUCTURE_SHA256 "b69f055161f4bddf0f57bb72fb9d115073254ee59c5e55251c53d42d14eea59d"
 
 typedef struct { lfjc_real z[LFJC_LQR_NZ]; } lfjc_lqr_state;
 

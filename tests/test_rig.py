@@ -119,7 +119,7 @@ def test_rig_check_passes_on_a_correct_rig(double, tmp_path, capsys):
     assert abs(report["scale_ratio"] - 1) < 0.05
     assert {c["name"] for c in report["checks"]} == {"at_rest", "signs", "cart_scale", "amplifier_gain",
                                                      "joint_follows", "watchdog"}
-    assert abs(report["gain_ratio"] - 1) < 0.01 and report["gain_pulse_volts"] == [1.0, 2.0]
+    assert abs(report["gain_ratio"] - 1) < 0.02 and report["gain_pulse_volts"] == [1.0, 2.0]
 
 
 @needs_build

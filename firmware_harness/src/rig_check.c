@@ -26,6 +26,7 @@
 #define RC_JOINT_RATIO_MIN 0.5 /* joint / cart displacement after settling (model: ~1) */
 #define RC_JOINT_RATIO_MAX 2.0
 #define RC_WD_WAIT_PERIODS 3.0 /* reloads withheld for this many watchdog timeouts */
+#define RC_MIN_GAIN_SAMPLES 20 /* the two pulses compared over at least this many samples */
 
 typedef struct {
     const char *name;
@@ -321,7 +322,7 @@ static int check(const fw_options *o, const daq_ops *ops, const rig_profile *rig
     const long n_wd = (long)ceil(RC_WD_WAIT_PERIODS * wd_timeout / T);
     rc_io io;
     rc_check checks[RC_MAX_CHECKS];
-    int nc = 0, all_ok, rc, i, aborted = 0, wd_expired = 0, failed_io = 0;
+    int nc = 0, all_ok, rc, i, aborted = 0, aborted2 = 0, wd_expired = 0, failed_io = 0;
     char detail[512], err[512];
     int32_t rest_lo[2], rest_hi[2], c0[2], c1[2], cw0[2], cw1[2];
     double model[2], model_wd_held[2], model_wd_expired[2], meas[2], wd_meas = 0.0;
@@ -394,13 +395,15 @@ static int check(const fw_options *o, const daq_ops *ops, const rig_profile *rig
      * carts settle: while a cart moves one way its Coulomb friction is a constant force, so
      * the difference of the two pulses' displacements is the friction-free plant's to that
      * of twice the voltage minus once: the amplifier gain, with friction left out. */
-    for (j = 0; j < pulse_ran && !failed_io; j++, k++) {
+    /* Not after a first pulse cut short, and cut short itself where either cart is
+     * max_displacement from where the check started: the two pulses together stay within it. */
+    for (j = 0; j < pulse_ran && !aborted && !failed_io; j++, k++) {
         if (cycle(&io, gain_volts, 1, 0, k) != 0)
             failed_io = 1;
         traj2[pulse2_ran++] = (double)(io.counts[0] - c1[0]) * K;
-        if (fabs((double)(io.counts[0] - c1[0]) * K) > o->max_displacement_m ||
-            fabs((double)(io.counts[1] - c1[1]) * K) > o->max_displacement_m) {
-            aborted = 1;
+        if (fabs((double)(io.counts[0] - c0[0]) * K) > o->max_displacement_m ||
+            fabs((double)(io.counts[1] - c0[1]) * K) > o->max_displacement_m) {
+            aborted2 = 1;
             break;
         }
     }
@@ -490,6 +493,22 @@ static int check(const fw_options *o, const daq_ops *ops, const rig_profile *rig
              * compared over their common length, against the friction-free model. */
             const long n = pulse2_ran < pulse_ran ? pulse2_ran : pulse_ran;
             double m1[2], m2[2];
+            scale_ratio = meas[0] / model[0];
+            if (n < RC_MIN_GAIN_SAMPLES) {
+                /* No room for the second pulse: the single pulse decides the gross scale (with
+                 * friction it reads low), and the gain is not measured. */
+                rc_add(checks, &nc, "cart_scale",
+                       scale_ratio >= 1.0 / o->scale_tolerance && scale_ratio <= o->scale_tolerance,
+                       "the cart moved %.4f m by its encoder, the model %.4f m: ratio %.3g (allowed %.3g..%.3g; "
+                       "outside it the counts-to-metres scale, the quadrature mode or the amplifier gain is "
+                       "wrong)", meas[0], model[0], scale_ratio, 1.0 / o->scale_tolerance, o->scale_tolerance);
+                rc_add(checks, &nc, "amplifier_gain", 0,
+                       "not measured: %s, the second pulse (+%g V) had %ld samples within --max-displacement "
+                       "%.3f m of the start (%d needed): a response larger than the model's; lower "
+                       "--pulse-volts or raise --max-displacement",
+                       aborted ? "the first pulse was cut short" : "after the first pulse", gain_volts, n,
+                       o->max_displacement_m, RC_MIN_GAIN_SAMPLES);
+            } else {
             model_run(o->pulse_volts, n, 0, m1);
             model_run(gain_volts, n, 0, m2);
             gain_window_s = (double)n * T;
@@ -500,7 +519,6 @@ static int check(const fw_options *o, const daq_ops *ops, const rig_profile *rig
             gain_ratio = (gain_meas[1] - gain_meas[0]) / (gain_model[1] - gain_model[0]);
             /* The single pulse against the model (friction included in the measurement, not in
              * the model: informative only); the gross check uses the friction-free ratio. */
-            scale_ratio = meas[0] / model[0];
             rc_add(checks, &nc, "cart_scale",
                    gain_ratio >= 1.0 / o->scale_tolerance && gain_ratio <= o->scale_tolerance,
                    "the cart's response to the voltage is %.3g times the model's (friction left out; a single "
@@ -515,6 +533,7 @@ static int check(const fw_options *o, const daq_ops *ops, const rig_profile *rig
                    gain_window_s, o->pulse_volts, gain_meas[0], gain_volts, gain_meas[1], gain_model[0],
                    gain_model[1], gain_ratio, 1.0 - o->gain_tolerance, 1.0 + o->gain_tolerance,
                    rig->amplifier_gain);
+            }
             joint_ratio = meas[1] / meas[0];
             rc_add(checks, &nc, "joint_follows", joint_ratio >= RC_JOINT_RATIO_MIN && joint_ratio <= RC_JOINT_RATIO_MAX,
                    "after settling the joint cart moved %.3g times the cart (model %.3g; allowed %.3g..%.3g: "
@@ -529,7 +548,9 @@ static int check(const fw_options *o, const daq_ops *ops, const rig_profile *rig
         model_run(o->pulse_volts, n_wd, n_settle, model_wd_held);
         model_run(o->pulse_volts, n_to < n_wd ? n_to : n_wd, n_wd + n_settle - (n_to < n_wd ? n_to : n_wd),
                   model_wd_expired);
-        wd_meas = (double)(cw1[0] - cw0[0]) * K * (gain_ratio > 0 ? 1.0 / gain_ratio : 1.0);
+        /* divided by the measured response (the friction-free ratio, else the single pulse's) */
+        const double resp = gain_ratio > 0 ? gain_ratio : scale_ratio > 0 ? scale_ratio : 1.0;
+        wd_meas = (double)(cw1[0] - cw0[0]) * K / resp;
         if (!wd_expired)
             rc_add(checks, &nc, "watchdog", 0,
                    "reloads withheld for %.3f s (timeout %.3f s) but the reload did not report an expiry: the "
@@ -560,7 +581,8 @@ static int check(const fw_options *o, const daq_ops *ops, const rig_profile *rig
                  "  \"pulse_volts\": %.17g,\n  \"pulse_s\": %.17g,\n  \"pulse_cut_short\": %s,\n"
                  "  \"displacement_m\": [%.17g, %.17g],\n  \"model_displacement_m\": [%.17g, %.17g],\n"
                  "  \"scale_ratio\": %s,\n  \"joint_ratio\": %s,\n"
-                 "  \"gain_pulse_volts\": [%.17g, %.17g],\n  \"gain_window_s\": %.17g,\n"
+                 "  \"gain_pulse_volts\": [%.17g, %.17g],\n  \"gain_pulse_cut_short\": %s,\n"
+                 "  \"gain_window_s\": %.17g,\n"
                  "  \"gain_displacement_m\": [%s, %s],\n  \"gain_model_displacement_m\": [%s, %s],\n"
                  "  \"gain_ratio\": %s,\n  \"gain_tolerance\": %.17g,\n  \"watchdog_timeout_s\": %.17g,\n"
                  "  \"watchdog_expired\": %s,\n  \"watchdog_displacement_m\": %.17g,\n"
@@ -568,7 +590,7 @@ static int check(const fw_options *o, const daq_ops *ops, const rig_profile *rig
             rig_io_mode_name(rig->io_mode), T, K, o->pulse_volts,
             (double)pulse_ran * T, aborted ? "true" : "false", meas[0], meas[1], model[0], model[1],
             num_or_null(sr, sizeof sr, scale_ratio), num_or_null(jr, sizeof jr, joint_ratio),
-            o->pulse_volts, gain_volts, gain_window_s, num_or_null(g0, sizeof g0, gain_meas[0]),
+            o->pulse_volts, gain_volts, aborted2 ? "true" : "false", gain_window_s, num_or_null(g0, sizeof g0, gain_meas[0]),
             num_or_null(g1, sizeof g1, gain_meas[1]), num_or_null(g2, sizeof g2, gain_model[0]),
             num_or_null(g3, sizeof g3, gain_model[1]), num_or_null(gr, sizeof gr, gain_ratio), o->gain_tolerance,
             wd_timeout, wd_expired ? "true" : "false", wd_meas, sup_coast_m_per_mps());

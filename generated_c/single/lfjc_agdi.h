@@ -66,7 +66,7 @@ extern "C" {
 /* Structure of the runtime-gain functions: SHA-256 of the gain names and of
  * lfjc_agdi_p_casadi.c (unchanged by a gain edit). Gains made for another structure must be
  * refused. */
-#define LFJC_AGDI_STRUCTURE_SHA256 "d339f4aa0a3459229e40cff19358f2ea51d9afb8dd54b4b2f9871c6046a1c99e"
+#define LFJC_AGDI_STRUCTURE_SHA256 "e6edaa2332eb682ca20565229a92437cadd99791e82834a249d63c89446bb270"
 
 typedef struct { lfjc_real z[LFJC_AGDI_NZ]; } lfjc_agdi_state;
 
