@@ -140,6 +140,8 @@ def c_header() -> str:
     for frame, fields in FRAMES.items():
         lines.append(f"struct link_{frame} {{")
         for name, ctype, n, what in fields:
+            if "*/" in what or "\n" in what:
+                raise ValueError(f"link_{frame}.{name}: its meaning must not end a C comment or a line")
             c = f"struct link_{ctype}" if ctype in FRAMES else ctype
             decl = f"    {c} {name}{f'[{n}]' if n > 1 else ''};"
             lines.append(f"{decl:<30} /* {what} */")

@@ -88,6 +88,8 @@ def _c_string(s: str) -> str:
 def c_header() -> str:
     rows = []
     for c in CAUSES:
+        if "*/" in c.meaning or "\n" in c.meaning:
+            raise ValueError(f"{c.enum}: its meaning must not end a C comment or a line")
         note = f" /* {c.meaning} */" if c.meaning else ""
         rows.append(f"    X({c.enum}, {_c_string(c.name)}, {c.exit_code}, {_c_string(c.message)}){note} \\")
     return "\n".join([
