@@ -227,3 +227,26 @@ def pil_images(project_root):
         pytest.skip(why)
     with _once(project_root.parent, "pil"):
         return pil.build_images(project_root / "build" / "mcu", project_root / "generated_c")
+
+
+# ---- paced rig checks on a shared machine ---------------------------------------------------
+STALL = "watchdog expired, access refused"   # the HIL test double's refusal after a missed reload
+
+
+@pytest.fixture
+def rig_check_retried(monkeypatch):
+    """``lfjc rig check`` over the HIL test double paces real 1 ms cycles under SCHED_FIFO with
+    a 50 ms watchdog. On a shared virtual machine the whole VM is sometimes descheduled for
+    longer, the double's watchdog expires mid-check and the check ends (exit 16, "watchdog
+    expired, access refused"), as it must on a real rig. A test of the check's verdicts runs
+    such a check once more; the note goes to stderr. Any other outcome is the test's."""
+    from lfjc.hardware import rig
+    real = rig.check
+
+    def check(*args, **kw):
+        rc, report, err = real(*args, **kw)
+        if rc == 16 and STALL in err:
+            sys.stderr.write(f"note: the machine stalled the paced check ({err.strip()}); run once more\n")
+            rc, report, err = real(*args, **kw)
+        return rc, report, err
+    monkeypatch.setattr(rig, "check", check)

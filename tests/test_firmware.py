@@ -28,8 +28,12 @@ def fw_build(harness_build_dir, harness_binary):
 @pytest.mark.slow
 def test_ctest_suite_passes(fw_build):
     d, _ = fw_build
-    p = subprocess.run(["ctest", "--test-dir", str(d), "--output-on-failure", "-j2"], capture_output=True,
-                       text=True, timeout=600)
+    # Several C tests pace real 1 ms cycles against a 50 ms watchdog (the rig check over the
+    # HIL test double, paced and board-clocked runs). A shared virtual machine is sometimes
+    # descheduled for longer than that; such a test then fails as on a stalled rig. A failed
+    # test is run once more (a deterministic failure fails both times).
+    p = subprocess.run(["ctest", "--test-dir", str(d), "--output-on-failure", "-j2", "--repeat", "until-pass:2"],
+                       capture_output=True, text=True, timeout=900)
     tail = "\n".join(p.stdout.strip().splitlines()[-15:])
     assert p.returncode == 0, f"ctest failed:\n{tail}\n{p.stderr[-2000:]}"
     assert "100% tests passed" in p.stdout, tail

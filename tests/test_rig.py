@@ -12,6 +12,8 @@ from lfjc.hardware import harness, rig
 from lfjc.cli import main
 from lfjc.core.config import BOARD_DAC_BITS, ConfigError, load_config, parse_config
 
+pytestmark = pytest.mark.usefixtures("rig_check_retried")  # tests/conftest.py
+
 needs_build = pytest.mark.skipif(shutil.which("cmake") is None or shutil.which("gcc") is None,
                                  reason="needs cmake and gcc")
 
@@ -279,3 +281,21 @@ def test_dac_bits_must_match_the_documented_board(default_text):
     for board in ("q2_usb", "qpid_e"):
         assert BOARD_DAC_BITS[board][0] is None
         assert parse_config(_edit(_edit(default_text, "board", f'"{board}"'), "dac_bits", "12")).rig.dac_bits == 12
+
+
+@needs_build
+@pytest.mark.slow
+def test_a_check_that_ends_before_its_verdicts_does_not_report_an_earlier_checks_results(double, tmp_path,
+                                                                                         capsys, monkeypatch):
+    out = tmp_path / "report.json"
+    monkeypatch.setenv("LFJC_HIL_TEST_DOUBLE_RIG", "amp_gain=3")
+    assert main(["rig", "check", "--out", str(out), "--harness", str(double)]) == rig.CHECK_FAILED
+    first = out.read_text()
+    capsys.readouterr()
+    monkeypatch.setenv("LFJC_HIL_TEST_DOUBLE_RIG", "")
+    monkeypatch.setenv("LFJC_HIL_TEST_DOUBLE_EXPIRE_AT", "100")   # the watchdog expires mid-check
+    rc = main(["rig", "check", "--out", str(out), "--harness", str(double)])
+    err = capsys.readouterr().err
+    assert rc != 0 and "watchdog expired during the check" in err
+    assert "amplifier_gain" not in err            # the earlier check's failure is not this one's
+    assert out.read_text() == first               # and its report is left as it was

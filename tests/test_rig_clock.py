@@ -19,6 +19,8 @@ from lfjc.core.config import parse_config
 
 from test_rig import _calibration, _edit, double, needs_build  # noqa: F401 (double: fixture)
 
+pytestmark = pytest.mark.usefixtures("rig_check_retried")  # tests/conftest.py
+
 T_S = 0.001
 
 

@@ -129,11 +129,21 @@ def _run(binary, args: list[str]) -> tuple[int, str]:
 
 
 def check(cfg, out, board: str | None = None, binary=None, extra: list[str] | None = None) -> tuple[int, dict | None, str]:
-    """``lfjc_fw --check``: returns (exit code, report or None, stderr)."""
+    """``lfjc_fw --check``: returns (exit code, report or None, stderr). The report is read
+    only if this check wrote it (the harness replaces the file by a rename): a check that
+    ended before its verdicts leaves an earlier check's report in place, not its own."""
+    def stamp():
+        try:
+            st = Path(out).stat()
+            return st.st_ino, st.st_mtime_ns, st.st_size
+        except OSError:
+            return None
+    before = stamp()
     with profile_file(cfg, board=board) as rig:
         rc, err = _run(_harness_binary(binary), ["--check", "--daq", "quanser", "--rig", str(rig),
                                                  "--report", str(out), *(extra or [])])
-    report = json.loads(Path(out).read_text()) if Path(out).is_file() else None
+    after = stamp()
+    report = json.loads(Path(out).read_text()) if after is not None and after != before else None
     return rc, report, err
 
 
