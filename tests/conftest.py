@@ -144,20 +144,18 @@ class _once:
     temporary directory under xdist)."""
 
     def __init__(self, where: Path, name: str):
-        self.lock, self.stamp = where / f".{name}.lock", where / f".{name}.done"
+        from lfjc.core.native import file_lock
+        where.mkdir(parents=True, exist_ok=True)
+        self.lock, self.stamp = file_lock(where / f".{name}.lock"), where / f".{name}.done"
 
     def __enter__(self):
-        import fcntl
-        self.lock.parent.mkdir(parents=True, exist_ok=True)
-        self.fh = open(self.lock, "w")
-        fcntl.flock(self.fh, fcntl.LOCK_EX)
+        self.lock.__enter__()
         return self.stamp.exists()
 
     def __exit__(self, kind, exc, tb):
         if kind is None:
             self.stamp.touch()
-        self.fh.close()  # releases the lock
-        return False
+        return self.lock.__exit__(kind, exc, tb)  # releases the lock
 
 
 def _shared_dir(tmp_path_factory) -> Path:
@@ -250,3 +248,21 @@ def rig_check_retried(monkeypatch):
             rc, report, err = real(*args, **kw)
         return rc, report, err
     monkeypatch.setattr(rig, "check", check)
+
+
+# ---- a logged run's controller inputs (the exported FMUs and MEX functions are driven by it) --
+def logged_controller_inputs(cfg, log, controller: str, reference: str, duration: float):
+    """``lfjc simulate --sensor rig --log LOG``, read back: ``(t, y[n, 4], ref[n, 5], r)``, the
+    measured positions and velocities, the reference with its derivatives (recomputed from
+    the config: the log holds r only, at its 9 digits) and the log's r."""
+    import numpy as np
+
+    from lfjc import cli
+    from lfjc.io.logs import read_log
+    from lfjc.signals.reference import reference_samples
+    assert cli.main(["simulate", "--controller", controller, "--reference", reference, "--sensor", "rig",
+                     "--duration", str(duration), "--log", str(log)]) == 0
+    d = read_log(log)
+    y = np.column_stack([d["y_x_c"], d["y_x_jc"], d["y_v_c"], d["y_v_jc"]])
+    r = cfg.reference
+    return d["t"], y, reference_samples(reference, d["t"], r.frequency, r.amplitude, r.offset), d["r"]

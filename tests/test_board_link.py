@@ -213,7 +213,8 @@ volatile uint32_t *fake_reg(uint32_t addr);
 
 # Every access to a register of interest prints the state before it: DAC_CR, DAC_DHR12R1,
 # DBGMCU_APB1_FZ and the address accessed.
-_REGS_MAIN = r"""
+# A register block of up to 64 addresses, each starting at RESET_VALUE (defined by the main).
+_FAKE_BLOCK = r"""
 #include <stdint.h>
 #include <stdio.h>
 #include "io.h"
@@ -227,9 +228,12 @@ static uint32_t *slot(uint32_t a)
         if (addr[i] == a)
             return &val[i];
     addr[n] = a;
-    val[n] = 0;
+    val[n] = RESET_VALUE;
     return &val[n++];
 }
+"""
+
+_REGS_MAIN = "#define RESET_VALUE 0u\n" + _FAKE_BLOCK + r"""
 volatile uint32_t *fake_reg(uint32_t a)
 {
     if (a == 0x40007400u || a == 0x40007408u || a == 0xE0042008u || a == 0x40003000u)
@@ -355,23 +359,8 @@ def test_the_stop_causes_are_one_table_the_harness_and_the_host_read_alike(tmp_p
     assert len({c.name for c in stop_causes.CAUSES}) == len(stop_causes.CAUSES)
 
 
-_ESTOP_MAIN = r"""
-#include <stdint.h>
-#include <stdio.h>
-#include "io.h"
-#define N 64
-static uint32_t addr[N], val[N];
-static int n;
-static uint32_t *slot(uint32_t a)
-{
-    int i;
-    for (i = 0; i < n; i++)
-        if (addr[i] == a)
-            return &val[i];
-    addr[n] = a;
-    val[n] = 0xFFFFFFFFu;   /* reset values are not relied on: every bit set */
-    return &val[n++];
-}
+# reset values are not relied on: every bit set
+_ESTOP_MAIN = "#define RESET_VALUE 0xFFFFFFFFu\n" + _FAKE_BLOCK + r"""
 volatile uint32_t *fake_reg(uint32_t a) { return slot(a); }
 int main(void)
 {

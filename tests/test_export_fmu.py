@@ -22,8 +22,8 @@ from lfjc.codegen import CFLAGS, DEFAULT_OUT
 from lfjc.codegen.build import GeneratedLib, compile_tree, find_cc
 from lfjc.codegen.fmu import INPUTS, platform_dir
 from lfjc.derive import CONTROLLERS, build_controller
-from lfjc.io.logs import read_log
-from lfjc.signals.reference import reference_samples
+
+from conftest import logged_controller_inputs
 
 fmpy = pytest.importorskip("fmpy", reason="needs FMPy (make venv installs it)")
 pytestmark = [pytest.mark.slow,
@@ -44,15 +44,9 @@ def exported(tmp_path_factory):
 @pytest.fixture(scope="module")
 def logged(cfg, tmp_path_factory):
     """A logged run's controller inputs, one row per sample: (t, y[4], ref[5])."""
-    log = tmp_path_factory.mktemp("log") / "run.csv"
-    assert cli.main(["simulate", "--controller", "agdi", "--reference", "square", "--sensor", "rig",
-                     "--duration", str(DURATION), "--log", str(log)]) == 0
-    d = read_log(log)
-    t = d["t"]
-    y = np.column_stack([d["y_x_c"], d["y_x_jc"], d["y_v_c"], d["y_v_jc"]])
-    r = cfg.reference
-    ref = reference_samples("square", t, r.frequency, r.amplitude, r.offset)
-    np.testing.assert_allclose(ref[:, 0], d["r"], rtol=0, atol=1e-12)  # the log's reference
+    t, y, ref, r_logged = logged_controller_inputs(cfg, tmp_path_factory.mktemp("log") / "run.csv", "agdi",
+                                                   "square", DURATION)
+    np.testing.assert_allclose(ref[:, 0], r_logged, rtol=0, atol=1e-12)  # the log's reference
     return t, y, ref
 
 

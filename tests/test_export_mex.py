@@ -18,7 +18,8 @@ import pytest
 
 from lfjc import cli
 from lfjc.derive import CONTROLLERS, build_controller
-from lfjc.signals.reference import reference_samples
+
+from conftest import logged_controller_inputs
 
 pytestmark = [pytest.mark.slow,
               pytest.mark.skipif(shutil.which("octave-cli") is None or shutil.which("mkoctfile") is None,
@@ -46,15 +47,9 @@ def built(tmp_path_factory):
 @pytest.fixture(scope="module")
 def inputs(cfg, tmp_path_factory):
     """A logged run's controller inputs: measured y (at rest in the first row) and the reference."""
-    log = tmp_path_factory.mktemp("log") / "run.csv"
-    assert cli.main(["simulate", "--controller", "gdi", "--reference", "sine", "--sensor", "rig",
-                     "--duration", str(DURATION), "--log", str(log)]) == 0
-    from lfjc.io.logs import read_log
-    d = read_log(log)
-    y = np.column_stack([d["y_x_c"], d["y_x_jc"], d["y_v_c"], d["y_v_jc"]])
+    _, y, ref, _ = logged_controller_inputs(cfg, tmp_path_factory.mktemp("log") / "run.csv", "gdi", "sine", DURATION)
     y[0, 2:] = 0.0
-    r = cfg.reference
-    return y, reference_samples("sine", d["t"], r.frequency, r.amplitude, r.offset)
+    return y, ref
 
 
 def _python(law, y, ref, with_p: bool):

@@ -509,30 +509,30 @@ static int check(const fw_options *o, const daq_ops *ops, const rig_profile *rig
                        aborted ? "the first pulse was cut short" : "after the first pulse", gain_volts, n,
                        o->max_displacement_m, RC_MIN_GAIN_SAMPLES);
             } else {
-            model_run(o->pulse_volts, n, 0, m1);
-            model_run(gain_volts, n, 0, m2);
-            gain_window_s = (double)n * T;
-            gain_meas[0] = traj1[n - 1];
-            gain_meas[1] = traj2[n - 1];
-            gain_model[0] = m1[0];
-            gain_model[1] = m2[0];
-            gain_ratio = (gain_meas[1] - gain_meas[0]) / (gain_model[1] - gain_model[0]);
-            /* The single pulse against the model (friction included in the measurement, not in
-             * the model: informative only); the gross check uses the friction-free ratio. */
-            rc_add(checks, &nc, "cart_scale",
-                   gain_ratio >= 1.0 / o->scale_tolerance && gain_ratio <= o->scale_tolerance,
-                   "the cart's response to the voltage is %.3g times the model's (friction left out; a single "
-                   "pulse: %.4f m against the model's %.4f m) (allowed %.3g..%.3g; outside it the counts-to-metres "
-                   "scale, the quadrature mode or the amplifier gain is wrong)",
-                   gain_ratio, meas[0], model[0], 1.0 / o->scale_tolerance, o->scale_tolerance);
-            rc_add(checks, &nc, "amplifier_gain", fabs(gain_ratio - 1.0) <= o->gain_tolerance,
-                   "in %.3f s +%g V moved the cart %.4f m and +%g V %.4f m, the friction-free model %.4f m "
-                   "and %.4f m: the difference, which Coulomb friction leaves out, is %.3g times the "
-                   "model's (allowed %.3g..%.3g; outside it the amplifier's gain is not [rig].amplifier_gain "
-                   "= %g: check its gain switch; or the counts-to-metres scale is wrong)",
-                   gain_window_s, o->pulse_volts, gain_meas[0], gain_volts, gain_meas[1], gain_model[0],
-                   gain_model[1], gain_ratio, 1.0 - o->gain_tolerance, 1.0 + o->gain_tolerance,
-                   rig->amplifier_gain);
+                model_run(o->pulse_volts, n, 0, m1);
+                model_run(gain_volts, n, 0, m2);
+                gain_window_s = (double)n * T;
+                gain_meas[0] = traj1[n - 1];
+                gain_meas[1] = traj2[n - 1];
+                gain_model[0] = m1[0];
+                gain_model[1] = m2[0];
+                gain_ratio = (gain_meas[1] - gain_meas[0]) / (gain_model[1] - gain_model[0]);
+                /* The single pulse against the model (friction included in the measurement, not in
+                 * the model: informative only); the gross check uses the friction-free ratio. */
+                rc_add(checks, &nc, "cart_scale",
+                       gain_ratio >= 1.0 / o->scale_tolerance && gain_ratio <= o->scale_tolerance,
+                       "the cart's response to the voltage is %.3g times the model's (friction left out; a single "
+                       "pulse: %.4f m against the model's %.4f m) (allowed %.3g..%.3g; outside it the counts-to-metres "
+                       "scale, the quadrature mode or the amplifier gain is wrong)",
+                       gain_ratio, meas[0], model[0], 1.0 / o->scale_tolerance, o->scale_tolerance);
+                rc_add(checks, &nc, "amplifier_gain", fabs(gain_ratio - 1.0) <= o->gain_tolerance,
+                       "in %.3f s +%g V moved the cart %.4f m and +%g V %.4f m, the friction-free model %.4f m "
+                       "and %.4f m: the difference, which Coulomb friction leaves out, is %.3g times the "
+                       "model's (allowed %.3g..%.3g; outside it the amplifier's gain is not [rig].amplifier_gain "
+                       "= %g: check its gain switch; or the counts-to-metres scale is wrong)",
+                       gain_window_s, o->pulse_volts, gain_meas[0], gain_volts, gain_meas[1], gain_model[0],
+                       gain_model[1], gain_ratio, 1.0 - o->gain_tolerance, 1.0 + o->gain_tolerance,
+                       rig->amplifier_gain);
             }
             joint_ratio = meas[1] / meas[0];
             rc_add(checks, &nc, "joint_follows", joint_ratio >= RC_JOINT_RATIO_MIN && joint_ratio <= RC_JOINT_RATIO_MAX,

@@ -165,7 +165,7 @@ def compile_function(fn: ca.Function, also=(), suffix: str = "") -> Path:
         return so
     # Two processes that need the same library (two simulations started at once, the test
     # suite's workers) compile it once: the second waits for the first's lock and finds it.
-    with _key_lock(d / f".{stem}.lock"):
+    with file_lock(d / f".{stem}.lock"):
         if not verified(so):
             # Compiled in a private temporary folder under a fixed relative name, so the
             # library's bytes (its FILE symbol included) do not depend on the process.
@@ -178,7 +178,7 @@ def compile_function(fn: ca.Function, also=(), suffix: str = "") -> Path:
     return so
 
 
-class _key_lock:
+class file_lock:
     """An exclusive lock on ``path`` (created if missing) for a ``with`` block; where the
     platform has no ``fcntl`` the block runs unlocked (a duplicate compile, still correct:
     :func:`store` replaces atomically)."""
