@@ -194,6 +194,41 @@ def test_sigusr1_reloads_the_gains_between_samples_and_a_bad_file_keeps_them(bui
 
 
 @pytest.mark.slow
+def test_a_reload_that_blocks_never_stalls_the_loop(builds, tmp_path):
+    """The file is read outside the loop thread: a gains file that blocks its reader (a FIFO
+    nobody writes, as a hung network mount would) leaves the run sampling to its end at its
+    own pace; the abandoned read is reported as a refusal and the first gains stay. Read in
+    the loop thread, this run would never end."""
+    import os
+    import signal
+    law = build_controller("lqr", load_config())
+    text, values = harness.gains_file_text(_gains_toml(tmp_path / "a.toml", law), law,
+                                           harness.structure_sha256("lqr"))
+    flat = tmp_path / "g.txt"
+    flat.write_text(text)
+    log = tmp_path / "r.csv"
+    proc = subprocess.Popen([str(builds["base"]), "--daq", "sim", "--controller", "lqr", "--reference", "square",
+                             "--duration", "2", "--log", str(log), "--gains", str(flat),
+                             "--max-consecutive-overruns", "0", "--max-overruns", "0"],
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        _wait_started(log, proc)
+        flat.unlink()
+        os.mkfifo(flat)
+        proc.send_signal(signal.SIGUSR1)
+        side = _wait_json(tmp_path / "r.csv.json", proc, timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    err = proc.stderr.read()
+    assert proc.returncode == 0, err
+    assert side["gains_reloads"] == 0 and side["gains_reload_errors"] == 1, side
+    assert "had not ended when the run did" in err
+    assert side["gains"] == values
+    assert read_log(log)["t"].size == 2000
+
+
+@pytest.mark.slow
 def test_lfjc_run_forwards_sigusr1_after_reading_the_toml_again(builds, tmp_path):
     import signal
     p = _lfjc("build", cwd=builds["project"])

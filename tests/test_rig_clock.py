@@ -68,6 +68,9 @@ def test_the_board_clock_paces_the_run(board_clocked):
     assert rc == 0 and side["exit_reason"] == "completed" and side["io_mode"] == "board_clocked"
     start = calls.index("hil_task_start")
     assert calls.count("hil_task_start") == 1 and args[start] == pytest.approx(1 / T_S)
+    # the output buffer primed with 0 V before the start: the first sample writes 0 V
+    assert calls[start - 1] == "hil_task_write" and args[start - 1] == 0.0
+    assert calls.count("hil_task_write") == 1
     # one task read per sample, no immediate reads, no host sleep to a deadline
     assert calls.count("hil_task_read_write") == side["steps"]
     assert not {"hil_read_encoder", "hil_read", "hil_read_write"} & set(calls)

@@ -27,7 +27,8 @@
  * other[], n, ao[], n, pwm[], n, dout[], n, other_out[], n, &task)); the first read starts
  * it on HARDWARE_CLOCK_0 (= 0 in hil.h's t_clock) at 1/T_s for an unbounded number of
  * samples (hil_task_start(task, clock, frequency, num_samples); the documentation's
- * INFINITE, passed as (t_uint32)-1 as in public HIL C examples). Each read is one
+ * INFINITE, passed as (t_uint32)-1 as in public HIL C examples), after hil_task_write has
+ * primed the output buffer with the 0 V code for the first sample. Each read is one
  * hil_task_read_write(task, 1, ...): it puts this sample's command into the task's output
  * buffer, then blocks until the board has taken the next sample (Quanser's
  * hil_task_read_write page: "calling this function synchronizes the caller to that
@@ -219,6 +220,13 @@ static int qh_read_encoders(daq_handle *h, int32_t counts[2])
         t_int n;
         v[0] = dac_volts(h, h->pending_volts);
         if (!h->task_started) {
+            /* Primed: the first sample the board takes writes the 0 V code, not whatever an
+             * empty output buffer gives (hil_task_write queues output samples of the task). */
+            t_double zero[1];
+            zero[0] = dac_volts(h, 0.0);
+            r = hil_task_write(h->task, 1, zero, NULL, NULL, NULL);
+            if (r < 0)
+                return r;
             r = hil_task_start(h->task, HARDWARE_CLOCK_0, 1.0 / (double)LFJC_T_S, (t_uint32)-1);
             if (r < 0)
                 return r;

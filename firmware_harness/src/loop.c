@@ -126,15 +126,13 @@ void loop_run(const loop_config *c, loop_result *res)
             cause = signal_cause(sig);
             break;
         }
-        if (c->gains != NULL && c->reload != NULL && rt_take_reload()) {
+        if (c->gains != NULL && c->take_gains != NULL) {
             /* Between samples: the new gains take effect from this sample on. */
             lfjc_real p_new[CTRL_MAX_NP];
-            if (c->reload(c->reload_ctx, p_new) == 0) {
+            if (c->take_gains(c->reload_ctx, p_new)) {
                 memcpy(c->gains, p_new, (size_t)c->ctrl->np * sizeof p_new[0]);
                 res->gains_reloads++;
                 res->last_reload_step = k;
-            } else {
-                res->gains_reload_errors++;
             }
         }
         if (runlog_failed(c->log)) { /* the log would have a gap or is not being written */

@@ -30,9 +30,10 @@ typedef struct {
     long max_overruns;
     /* Live gains: non-NULL runs the controller's _init_p/_step_p with these (ctrl->np). */
     lfjc_real *gains;
-    /* With gains: on a SIGUSR1 request (rt_take_reload), between two samples, reload() fills
-     * new gains (0) or fails (the old ones stay). NULL: no reloading. */
-    int (*reload)(void *ctx, lfjc_real *p);
+    /* With gains: between two samples, take_gains() copies gains a reload has made ready
+     * (1) or has none (0); it never blocks and never reads a file (gains_reloader_take).
+     * NULL: no reloading. */
+    int (*take_gains)(void *ctx, lfjc_real *p);
     void *reload_ctx;
 } loop_config;
 

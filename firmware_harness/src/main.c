@@ -53,17 +53,13 @@ static int estop_hook(void *ctx)
     return estop_src.ops->estop_tripped(estop_src.h);
 }
 
-/* SIGUSR1 reload of --gains (between samples; the loop keeps the old gains on failure). */
-static struct {
-    const char *path;
-    const ctrl_adapter *ctrl;
-    char err[512];
-} gains_reload;
+/* SIGUSR1 reload of --gains: read by the loader thread, taken by the loop between samples
+ * (the loop keeps the old gains when a file is refused). */
+static gains_reloader reloader;
 
-static int reload_gains(void *ctx, lfjc_real *p)
+static int take_gains(void *ctx, lfjc_real *p)
 {
-    (void)ctx;
-    return gains_load(gains_reload.path, gains_reload.ctrl, p, gains_reload.err, sizeof gains_reload.err);
+    return gains_reloader_take(ctx, p);
 }
 
 static int board_known(const daq_ops *ops, const char *board)
@@ -195,10 +191,8 @@ int main(int argc, char **argv)
     if (o.gains_path != NULL && gains_load(o.gains_path, ctrl, gains, err, sizeof err) != 0)
         return usage_error(err);
     if (o.gains_path != NULL) {
-        gains_reload.path = o.gains_path;
-        gains_reload.ctrl = ctrl;
-        if (rt_install_reload_handler() != 0) {
-            fprintf(stderr, "lfjc_fw: cannot install the SIGUSR1 handler\n");
+        if (gains_reloader_start(&reloader, o.gains_path, ctrl) != 0) {
+            fprintf(stderr, "lfjc_fw: cannot install the SIGUSR1 gains reload\n");
             return 1;
         }
     }
@@ -277,7 +271,8 @@ int main(int argc, char **argv)
         lc.max_consecutive_overruns = o.max_consecutive_overruns;
         lc.max_overruns = o.max_overruns;
         lc.gains = o.gains_path != NULL ? gains : NULL;
-        lc.reload = o.gains_path != NULL ? reload_gains : NULL;
+        lc.take_gains = o.gains_path != NULL ? take_gains : NULL;
+        lc.reload_ctx = &reloader;
         loop_run(&lc, &res);
         if (res.daq_err != 0)
             ops->describe_error(daq, res.daq_err, detail, sizeof detail);
@@ -289,9 +284,11 @@ int main(int argc, char **argv)
         (void)fatal_arm(NULL, NULL);
     }
 
+    gains_reloader_stop(&reloader);
+    res.gains_reload_errors = __atomic_load_n(&reloader.errors, __ATOMIC_ACQUIRE);
     if (res.gains_reload_errors > 0)
         fprintf(stderr, "lfjc_fw: note: %ld gains reload(s) on SIGUSR1 failed, the gains before were kept: %s\n",
-                res.gains_reload_errors, gains_reload.err);
+                res.gains_reload_errors, reloader.err);
     exit_code = fw_cause_exit_code(res.cause);
     if (res.cause == FW_COMPLETED || res.cause == FW_SIGINT || res.cause == FW_SIGTERM ||
         res.cause == FW_SIGHUP || (res.cause >= FW_SIGQUIT && res.cause <= FW_SIGPARENT))

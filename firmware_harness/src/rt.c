@@ -3,6 +3,7 @@
 
 #include <errno.h>
 #include <sched.h>
+#include <semaphore.h>
 #include <signal.h>
 #include <stdio.h>
 #include <string.h>
@@ -66,17 +67,20 @@ int rt_stop_signal(void)
     return (int)stop_signal;
 }
 
-static volatile sig_atomic_t reload_request;
+static sem_t reload_sem;
 
+/* sem_post is async-signal-safe: the handler only wakes the loader thread. */
 static void on_reload_signal(int sig)
 {
     (void)sig;
-    reload_request = 1;
+    (void)sem_post(&reload_sem);
 }
 
 int rt_install_reload_handler(void)
 {
     struct sigaction sa;
+    if (sem_init(&reload_sem, 0, 0) != 0)
+        return -1;
     memset(&sa, 0, sizeof sa);
     sa.sa_handler = on_reload_signal;
     sigemptyset(&sa.sa_mask);
@@ -84,12 +88,36 @@ int rt_install_reload_handler(void)
     return sigaction(SIGUSR1, &sa, NULL);
 }
 
-int rt_take_reload(void)
+void rt_wait_reload(void)
 {
-    if (!reload_request)
-        return 0;
-    reload_request = 0;
-    return 1;
+    while (sem_wait(&reload_sem) != 0 && errno == EINTR)
+        ;
+}
+
+void rt_wake_reload_waiter(void)
+{
+    (void)sem_post(&reload_sem);
+}
+
+int rt_start_helper_thread(pthread_t *t, void *(*fn)(void *), void *arg, size_t stack_bytes)
+{
+    pthread_attr_t attr;
+    struct sched_param sp;
+    sigset_t all, old;
+    int rc;
+    if (pthread_attr_init(&attr) != 0)
+        return -1;
+    memset(&sp, 0, sizeof sp);
+    pthread_attr_setinheritsched(&attr, PTHREAD_EXPLICIT_SCHED);
+    pthread_attr_setschedpolicy(&attr, SCHED_OTHER);
+    pthread_attr_setschedparam(&attr, &sp);
+    pthread_attr_setstacksize(&attr, stack_bytes);
+    sigfillset(&all);
+    pthread_sigmask(SIG_BLOCK, &all, &old);
+    rc = pthread_create(t, &attr, fn, arg);
+    pthread_sigmask(SIG_SETMASK, &old, NULL);
+    pthread_attr_destroy(&attr);
+    return rc == 0 ? 0 : -1;
 }
 
 static long long ts_ns(const struct timespec *t)

@@ -4,6 +4,8 @@
 #ifndef LFJC_FW_RT_H
 #define LFJC_FW_RT_H
 
+#include <pthread.h>
+#include <stddef.h>
 #include <time.h>
 
 typedef struct {
@@ -43,10 +45,17 @@ int rt_stop_signal(void);
  * is when the process that started the run ended in any way, SIGKILL included, and we were
  * handed to another parent. */
 void rt_watch_parent(long pid);
-/* SIGUSR1 sets a reload request (installed only when there is something to reload); the
- * loop takes it between samples. rt_take_reload returns 1 once per request. */
+/* SIGUSR1 posts a reload request (installed only when there is something to reload).
+ * rt_wait_reload blocks until one arrives (or rt_wake_reload_waiter is called) and is for a
+ * thread outside the loop (gains.c's loader): the loop itself never reads a file. */
 int rt_install_reload_handler(void);
-int rt_take_reload(void);
+void rt_wait_reload(void);
+void rt_wake_reload_waiter(void);
+
+/* Starts a helper thread at normal time-sharing priority whatever the caller's (the loop
+ * thread may be SCHED_FIFO and must preempt it, never the other way round), with every
+ * signal blocked in it (stop signals go to the loop thread, whose sleep they cut short). */
+int rt_start_helper_thread(pthread_t *t, void *(*fn)(void *), void *arg, size_t stack_bytes);
 
 /* SCHED_FIFO at the given priority plus mlockall, when permitted. Prints one note to
  * stderr when not and carries on. Returns a short description for the run summary. */

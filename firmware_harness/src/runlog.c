@@ -12,6 +12,8 @@
 #include <time.h>
 #include <unistd.h>
 
+#include "rt.h"
+
 static char *str_join(const char *a, const char *b)
 {
     size_t na = strlen(a), nb = strlen(b);
@@ -131,27 +133,7 @@ static void *writer_main(void *arg)
 
 static int start_writer(runlog *l)
 {
-    pthread_attr_t attr;
-    struct sched_param sp;
-    sigset_t all, old;
-    int rc;
-    if (pthread_attr_init(&attr) != 0)
-        return -1;
-    /* Normal time-sharing scheduling whatever the creating thread has: the loop thread
-     * may be SCHED_FIFO and must preempt the writer, never the other way round. */
-    memset(&sp, 0, sizeof sp);
-    pthread_attr_setinheritsched(&attr, PTHREAD_EXPLICIT_SCHED);
-    pthread_attr_setschedpolicy(&attr, SCHED_OTHER);
-    pthread_attr_setschedparam(&attr, &sp);
-    pthread_attr_setstacksize(&attr, WRITER_STACK_BYTES);
-    /* Every signal blocked in the writer: stop signals go to the loop thread, whose
-     * sleep they cut short. */
-    sigfillset(&all);
-    pthread_sigmask(SIG_BLOCK, &all, &old);
-    rc = pthread_create(&l->writer, &attr, writer_main, l);
-    pthread_sigmask(SIG_SETMASK, &old, NULL);
-    pthread_attr_destroy(&attr);
-    if (rc != 0)
+    if (rt_start_helper_thread(&l->writer, writer_main, l, WRITER_STACK_BYTES) != 0)
         return -1;
     l->writer_running = 1;
     return 0;

@@ -23,7 +23,7 @@ typedef struct {
     long task_rw, task_starts;
     double start_freq;
     int clock, task_running, task_exists;
-    long overflows, samples;
+    long overflows, samples, underflows;
     double output_volts, last_written;
     /* the calls from hil_task_stop on (at most 16) */
     char tail[16][64];
@@ -51,6 +51,7 @@ static int read_trace(const char *path, trace *t)
                 else if (strcmp(key, "task_exists_at_close") == 0) t->task_exists = (int)v;
                 else if (strcmp(key, "task_overflows") == 0) t->overflows = (long)v;
                 else if (strcmp(key, "task_samples") == 0) t->samples = (long)v;
+                else if (strcmp(key, "task_output_underflows") == 0) t->underflows = (long)v;
                 else if (strcmp(key, "output_volts") == 0) t->output_volts = v;
                 else if (strcmp(key, "last_written_volts") == 0) t->last_written = v;
             }
@@ -241,6 +242,10 @@ static void test_paced_by_the_task(void)
           "normal: latency summary samples %g p50 %g p99 %g max %g", num(&r, "samples"), num(&r, "p50"),
           num(&r, "p99"), num(&r, "max"));
     CHECK(!r.t.write_while_running, "normal: an immediate analog write while the task ran");
+    /* Primed with 0 V before the start, the first sample has a command to write; later a
+     * sample finds none only when the loop missed the period before it. */
+    CHECK(r.t.underflows <= (long)skipped, "normal: %ld samples without a command, %g skipped", r.t.underflows,
+          skipped);
     CHECK(ends_stop_delete_zero(&r.t), "normal: does not end task stop -> delete -> 0 V -> close");
     CHECK(num(&r, "last_voltage") == 0.0, "normal: last_voltage %g", num(&r, "last_voltage"));
     passed++;

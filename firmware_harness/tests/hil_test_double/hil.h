@@ -90,6 +90,9 @@ t_error hil_task_read_write(t_task task, t_uint32 num_samples,
                             t_boolean digital_input_buffer[], t_double other_input_buffer[],
                             const t_double analog_output_buffer[], const t_double pwm_output_buffer[],
                             const t_boolean digital_output_buffer[], const t_double other_output_buffer[]);
+t_error hil_task_write(t_task task, t_uint32 num_samples, const t_double analog_buffer[],
+                       const t_double pwm_buffer[], const t_boolean digital_buffer[],
+                       const t_double other_buffer[]);
 t_error hil_task_stop(t_task task);
 t_error hil_task_delete(t_task task);
 #endif

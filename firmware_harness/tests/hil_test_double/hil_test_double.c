@@ -79,6 +79,7 @@ static struct {
     long task_ring_head, task_ring_n;
     int task_out_pending;
     double task_out;
+    long task_output_underflows; /* samples that found no command to write */
 } td;
 
 static const char *const names[HTD_N_FUNCS] = {
@@ -88,7 +89,7 @@ static const char *const names[HTD_N_FUNCS] = {
     "hil_watchdog_stop", "hil_watchdog_clear", "hil_set_card_specific_options", "hil_read",
     "hil_read_write", "hil_task_create_reader_writer", "hil_task_set_buffer_overflow_mode",
     "hil_task_get_buffer_overflows", "hil_task_start", "hil_task_read_write", "hil_task_stop",
-    "hil_task_delete"};
+    "hil_task_delete", "hil_task_write"};
 
 void htd_reset(void)
 {
@@ -318,6 +319,7 @@ static void write_trace(void)
     fprintf(f, "# task_clock %d\n", td.task_clock);
     fprintf(f, "# task_samples %ld\n", td.task_next_tick);
     fprintf(f, "# task_overflows %ld\n", td.task_overflows);
+    fprintf(f, "# task_output_underflows %ld\n", td.task_output_underflows);
     fclose(f);
 }
 
@@ -712,6 +714,8 @@ static void task_process_ticks(void)
             td.u_held = td.task_out;
             td.last_written = td.task_out;
             td.task_out_pending = 0;
+        } else if (td.task_n_ao > 0) {
+            td.task_output_underflows++;
         }
     }
 }
@@ -745,8 +749,8 @@ t_error hil_task_start(t_task task, t_clock clock, t_double frequency, t_uint32 
     td.task_ring_head = td.task_ring_n = 0;
     td.task_overflows = 0; /* "since the task was started" */
     td.task_overflow_error = 0;
-    td.task_out_pending = 0;
-    the_task.running = 1;
+    td.task_output_underflows = 0;
+    the_task.running = 1; /* a command primed by hil_task_write stays pending */
     return 0;
 }
 
@@ -794,6 +798,27 @@ t_error hil_task_read_write(t_task task, t_uint32 num_samples, t_double ai_buf[]
     td.task_ring_n--;
     io_delay(); /* a late reader: the caller gets the sample this much later */
     return 1;   /* samples read and written */
+}
+
+/* Queues output samples: before hil_task_start it primes what the first sample writes. */
+t_error hil_task_write(t_task task, t_uint32 num_samples, const t_double analog_buffer[],
+                       const t_double pwm_buffer[], const t_boolean digital_buffer[],
+                       const t_double other_buffer[])
+{
+    t_error r = record(HTD_TASK_WRITE, td.task_n_ao > 0 && analog_buffer != NULL ? analog_buffer[0] : 0.0);
+    (void)pwm_buffer; (void)digital_buffer; (void)other_buffer;
+    if (!check_task(task))
+        return -QERR_INVALID_TASK_HANDLE_TD;
+    if (num_samples != 1)
+        return -QERR_INVALID_CARD_TYPE; /* the double writes one sample at a time */
+    if (r < 0)
+        return r;
+    task_process_ticks();
+    if (td.task_n_ao > 0 && analog_buffer != NULL) {
+        td.task_out = analog_buffer[0];
+        td.task_out_pending = 1;
+    }
+    return 1;
 }
 
 t_error hil_task_stop(t_task task)

@@ -9,7 +9,7 @@ typedef enum {
     HTD_READ_ENCODER, HTD_WRITE_ANALOG, HTD_WD_SET_EXPIRATION, HTD_WD_START, HTD_WD_RELOAD,
     HTD_WD_STOP, HTD_WD_CLEAR, HTD_SET_CARD_OPTIONS, HTD_READ, HTD_READ_WRITE,
     HTD_TASK_CREATE, HTD_TASK_SET_OVERFLOW_MODE, HTD_TASK_GET_OVERFLOWS, HTD_TASK_START, HTD_TASK_READ_WRITE,
-    HTD_TASK_STOP, HTD_TASK_DELETE, HTD_N_FUNCS
+    HTD_TASK_STOP, HTD_TASK_DELETE, HTD_TASK_WRITE, HTD_N_FUNCS
 } htd_func;
 
 /* Forget all calls and injected faults; the virtual cart returns to rest. */
@@ -64,7 +64,9 @@ void htd_set_rig(const char *spec);
  * Board-clocked task (hil_task_*): the board's clock is CLOCK_MONOTONIC: after hil_task_start
  * at frequency f, sample j is taken at start + j/f (the plant advances one sample, the
  * inputs go to the task's input buffer, then the newest command written by
- * hil_task_read_write goes to the output; with none, the output holds). Ticks are processed
+ * hil_task_read_write goes to the output; with none, the output holds and the sample counts as
+ * an output underflow, "# task_output_underflows"; hil_task_write before hil_task_start
+ * primes the output for the first sample). Ticks are processed
  * when the program next calls the double, in order, so a late caller sees exactly what the
  * board would have done. The input buffer holds samples_in_buffer samples; a tick that finds
  * it full overwrites the oldest and counts one overflow (BUFFER_MODE_OVERWRITE_ON_OVERFLOW),
