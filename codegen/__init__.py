@@ -11,6 +11,7 @@ Layout (``single/`` repeats everything with ``lfjc_real = float``)::
     lfjc_link_frames.h              the STM32F4 image's frames to the host (lfjc.core.link_schema)
     lfjc_stop_causes.h              why a run ends: cause, exit_reason, exit code (lfjc.core.stop_causes)
     lfjc_rig_bounds.h               the [rig] intervals the harness's --rig parser checks (RigParams)
+    lfjc_board.h                    the STM32F4 image's output stage and rig checks ([stm32], [rig])
     lfjc_plant.{h,c}                lfjc_plant_step (virtual cart)
     lfjc_vfilter.{h,c}              velocity filter
     lfjc_reference.{h,c}            reference signals (square, sine) of lfjc.signals.reference
@@ -108,7 +109,8 @@ def _tree_for(cfg, laws, groups, real: str, hashes=None) -> dict[str, str]:
              "lfjc_log_schema.h": log_schema.c_header(),
              "lfjc_link_frames.h": link_schema.c_header(),
              "lfjc_stop_causes.h": stop_causes.c_header(),
-             "lfjc_rig_bounds.h": rig_bounds_header()}
+             "lfjc_rig_bounds.h": rig_bounds_header(),
+             "lfjc_board.h": wrappers.board_header(cfg, real)}
     for stem, functions in groups.items():
         files.update(casadi_sources(stem, functions, real))
     files["lfjc_plant.h"] = wrappers.plant_header(PARAM_NAMES, param_vector(cfg), real)

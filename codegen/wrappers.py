@@ -45,6 +45,38 @@ def _initialiser(values, real: str, per_line: int = 4) -> str:
     return "{ \\\n    " + ", \\\n    ".join(rows) + " }"
 
 
+def board_header(cfg, real: str = "double") -> str:
+    """``lfjc_board.h``: what the STM32F4 image takes from the config besides the law: its
+    output stage (``[stm32]``), the command limit each output build clamps to (the smaller
+    of ``[limits].voltage_limit`` and what that stage reaches) and the supervisor's rig
+    checks (``[rig]``), as literals of the tree's precision."""
+    c_double = _lit(real)
+    st, rig, lim = cfg.stm32, cfg.rig, cfg.limits
+    consts = [
+        ("LFJC_BOARD_OUTPUT_RANGE_V", c_double(st.output_range), "V, +/-: what the DAC build reaches"),
+        ("LFJC_BOARD_PWM_SUPPLY_V", c_double(st.pwm_supply), "V: the bridge supply, volts at 100 % duty"),
+        ("LFJC_BOARD_PWM_MAX_DUTY", c_double(st.pwm_max_duty), "-: the largest duty written"),
+        ("LFJC_BOARD_DAC_VOLTAGE_LIMIT", c_double(min(lim.voltage_limit, st.output_range)),
+         "V: the DAC build's command clamp"),
+        ("LFJC_BOARD_PWM_VOLTAGE_LIMIT", c_double(min(lim.voltage_limit, st.pwm_range())),
+         "V: the PWM build's command clamp"),
+        ("LFJC_BOARD_BRAKING_ZONE", "1" if rig.braking_zone else "0", "[rig].braking_zone"),
+        ("LFJC_BOARD_BRAKING_MARGIN", c_double(rig.braking_margin), "-, [rig].braking_margin"),
+        ("LFJC_BOARD_RMS_LIMIT_V", c_double(rig.rms_limit), "V, [rig].rms_limit (0: off)"),
+        ("LFJC_BOARD_RMS_WINDOW_S", c_double(rig.rms_window), "s, [rig].rms_window"),
+    ]
+    width = max(len(n) for n, _, _ in consts) + 1
+    defs = "\n".join(f"#define {n:<{width}}{v:<24} /* {c} */" for n, v, c in consts)
+    return f"""{_note("the STM32F4 image's output stage and rig checks ([stm32], [rig])")}
+#ifndef LFJC_BOARD_H
+#define LFJC_BOARD_H
+
+{defs}
+
+#endif /* LFJC_BOARD_H */
+"""
+
+
 def api_header(cfg, real: str, casadi_version: str) -> str:
     lit = _lit(real)
     rc, hw, lim = cfg.reference, cfg.hardware, cfg.limits

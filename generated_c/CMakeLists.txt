@@ -29,6 +29,7 @@ set(LFJC_GENERATED_SOURCES
 set(LFJC_GENERATED_PUBLIC_HEADERS
   lfjc_agdi.h
   lfjc_api.h
+  lfjc_board.h
   lfjc_gdi.h
   lfjc_laws.h
   lfjc_link_frames.h

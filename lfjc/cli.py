@@ -859,6 +859,15 @@ def _run_serial(args) -> int:
 def cmd_flash(args) -> int:
     from lfjc.hardware import board
 
+    cfg = _load(args)
+    if cfg.sha256 != _generated_config_sha256():
+        raise UsageError(f"generated_c/ was not generated from {cfg.path}: run 'lfjc codegen --config "
+                         f"{cfg.path}' first")
+    why = board.output_stage_problem(cfg, args.variant)
+    if why and not args.allow_clipping:
+        raise UsageError(f"{why} (--allow-clipping flashes it anyway)")
+    if why:
+        print(f"lfjc: note: {why}", file=sys.stderr)
     why = board.missing_tools()
     if why:
         raise UsageError(why)
@@ -1832,6 +1841,10 @@ def build_parser() -> argparse.ArgumentParser:
     fl.add_argument("--probe", choices=("stlink",), default="stlink", help="debug probe (default: the on-board ST-LINK)")
     fl.add_argument("--variant", choices=("", "_pwm", "_gains"), default="",
                     help="image: DAC output (default), _pwm (H-bridge), _gains (runtime gains)")
+    fl.add_argument("--config", help="TOML config generated_c/ was generated from (default configs/lfjc_default.toml)")
+    fl.add_argument("--allow-clipping", action="store_true",
+                    help="flash although [limits].voltage_limit exceeds what the output stage reaches ([stm32]): "
+                         "the board then clamps the law's command lower than the law assumes")
     fl.set_defaults(func=cmd_flash)
 
     pl = sub.add_parser("pil", help="processor in the loop: the controller on an emulated Cortex-M4F (QEMU), "

@@ -269,20 +269,98 @@ def _compile(tmp_path, name, main_src, defs=(), fake_regs=False):
     return exe
 
 
+def _top_code(pwm):
+    """The largest code magnitude the config lets each build write: the stage's reach (the
+    smaller of the law's limit and the DAC swing, or of the bridge supply x the duty cap)."""
+    from lfjc.core.config import load_config
+    cfg = load_config()
+    st, lim = cfg.stm32, cfg.limits.voltage_limit
+    if pwm:
+        return int(min(lim, st.pwm_supply * st.pwm_max_duty) / (st.pwm_supply / 4200) + 1e-9), st.pwm_supply / 4200
+    return int(min(lim, st.output_range) / (20.0 / 4096)), 20.0 / 4096
+
+
 @_need_gcc
 @pytest.mark.parametrize("variant", ["dac", "pwm"])
 def test_volts_to_code_maps_non_finite_and_out_of_range_to_zero_volts(tmp_path, variant):
+    """Up to the law's limit a command saturates at what the output stage reaches ([stm32]);
+    NaN, +-inf and anything beyond the limit give the 0 V code."""
     pwm = variant == "pwm"
     exe = _compile(tmp_path, "code", _CODE_MAIN, ["-DLFJC_OUTPUT_PWM"] if pwm else [])
-    zero, lsb, lo, hi = (0, 10.0 / 4200, -4200, 4200) if pwm else (ZERO, 20.0 / 4096, 0, 4095)
+    top, lsb = _top_code(pwm)
+    zero = 0 if pwm else ZERO
+    lo, hi = zero - top, zero + top
+    assert (top, hi) == ((3990, 3990) if pwm else (1798, 3846))   # 9.5 V, 8.78 V: the shipped [stm32]
     cases = {"nan": zero, "-nan": zero, "inf": zero, "-inf": zero, "1e30": zero, "-1e30": zero,
              "10.000001": zero, "-10.000001": zero, "1e300": zero, "-1e308": zero,
-             "10": hi, "-10": lo, "9.999": hi, "0": zero, "-0": zero, "1e-30": zero,
+             "10": hi, "-10": lo, "9.999": hi, "9": zero + min(top, round(9 / lsb)), "-9": zero - min(top, round(9 / lsb)), repr(top * lsb): hi, repr((top - 1) * lsb): hi - 1,
+             "0": zero, "-0": zero, "1e-30": zero,
              repr(lsb): zero + 1, repr(-lsb): zero - 1, repr(0.49 * lsb): zero, repr(0.51 * lsb): zero + 1,
              repr(-0.51 * lsb): zero - 1, "5": zero + round(5 / lsb), "-5": zero - round(5 / lsb)}
     out = subprocess.run([str(exe)], input="\n".join(cases) + "\n", capture_output=True, text=True, check=True)
     got = dict(zip(cases, map(int, out.stdout.split())))
     assert got == cases
+
+
+_PWM_MAIN = "#define RESET_VALUE 0u\n" + _FAKE_BLOCK + r"""
+static long egr, rcc;
+volatile uint32_t *fake_reg(uint32_t a)
+{
+    if (a == 0x40023800u)
+        rcc++;
+    if (a == 0x40000814u)
+        egr++;
+    if (a == 0x40020418u)   /* GPIOB_BSRR: the state the pin write finds */
+        printf("bsrr ccr1=%u egr=%ld rcc=%ld\n", (unsigned)*slot(0x40000834u), egr, rcc);
+    return slot(a);
+}
+int main(void)
+{
+    static const int32_t seq[] = {100, 200, -150, -3990, 50, 0, -1, -1, 3990};
+    unsigned i;
+    (void)io_init();
+    printf("init\n");
+    for (i = 0; i < sizeof seq / sizeof seq[0]; i++) {
+        long e0 = egr;
+        io_write_code(seq[i], 0);
+        printf("code %d ccr1=%u bsrr=%u egr=%ld\n", (int)seq[i], (unsigned)*slot(0x40000834u),
+               (unsigned)*slot(0x40020418u), egr - e0);
+    }
+    return 0;
+}
+"""
+
+
+@_need_gcc
+def test_the_pwm_build_turns_the_direction_only_at_zero_duty_and_drives_its_pins_low_first(tmp_path):
+    """The PWM build against a fake register block: at reset the pins are driven low before the
+    clock is touched; a change of direction sets the duty to 0 and loads it (UG) before the
+    direction pin turns, so the bridge never drives the old duty the new way; a write in the
+    same direction touches only the duty."""
+    exe = _compile(tmp_path, "pwm", _PWM_MAIN, ["-DLFJC_OUTPUT_PWM"], fake_regs=True)
+    lines = subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout.splitlines()
+    cut = lines.index("init")
+    boot = [dict(kv.split("=") for kv in ln.split()[1:]) for ln in lines[:cut] if ln.startswith("bsrr")]
+    assert boot and boot[0]["rcc"] == "0", "the first pin write comes after the clock set-up"
+    neg = False
+    body = lines[cut + 1:]
+    for i, ln in enumerate(body):
+        if not ln.startswith("code"):
+            continue
+        f = ln.split()
+        code = int(f[1])
+        state = dict(kv.split("=") for kv in f[2:])
+        turned = (code < 0) != neg
+        prev = [j for j in range(i) if body[j].startswith("code")]
+        pins_now = [dict(kv.split("=") for kv in b.split()[1:])
+                    for b in body[(prev[-1] + 1 if prev else 0):i] if b.startswith("bsrr")]
+        assert int(state["ccr1"]) == abs(code), ln
+        if turned:
+            assert len(pins_now) == 1 and pins_now[0]["ccr1"] == "0" and int(state["egr"]) >= 1, (ln, pins_now)
+            assert int(state["bsrr"]) == (1 << 7 if code < 0 else 1 << 23), ln
+            neg = code < 0
+        else:
+            assert not pins_now and state["egr"] == "0", (ln, pins_now)
 
 
 @_need_gcc

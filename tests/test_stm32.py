@@ -294,9 +294,33 @@ def test_flash_without_a_probe_prints_the_openocd_command(build, monkeypatch, ca
     monkeypatch.setattr(board, "build_images", lambda *a, **k: build)
     rc = main(["flash", "--board", "stm32f4"])
     err = capsys.readouterr().err.strip().splitlines()
-    assert rc != 0 and len(err) == 1
+    # the default law saturates at 10 V, above the DAC stage's +/-8.78 V: refused, one line
+    assert rc == 2 and len(err) == 1 and "[stm32].output_range" in err[0] and "voltage_limit" in err[0], err
+    rc = main(["flash", "--board", "stm32f4", "--allow-clipping"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc != 0 and len(err) == 2 and "note" in err[0]
+    err = err[1:]
     want = "openocd" if shutil.which("openocd") else "openocd not found"
     assert want in err[0] and "program" in err[0] and "lfjc_stm32f4.elf" in err[0], err
+
+
+def test_the_output_stage_limits_follow_the_config(default_text):
+    """The board's clamp is the smaller of the law's saturation and the stage's reach, per build;
+    a config that keeps the law within the stage flashes without a note."""
+    from lfjc.codegen import wrappers
+    from lfjc.core.config import parse_config
+    cfg = parse_config(default_text)
+    text = wrappers.board_header(cfg)
+    assert "LFJC_BOARD_DAC_VOLTAGE_LIMIT 8.78 " in text and "LFJC_BOARD_PWM_VOLTAGE_LIMIT 9.5 " in text
+    assert "LFJC_BOARD_DAC_VOLTAGE_LIMIT 8.78f " in wrappers.board_header(cfg, "float")
+    assert board.output_stage_problem(cfg, "_pwm") and board.output_stage_problem(cfg, "")
+    low = cfg.replace("limits", voltage_limit=8.5)
+    assert board.output_stage_problem(low, "") is None and board.output_stage_problem(low, "_pwm") is None
+    hv = cfg.replace("stm32", pwm_supply=24.0)   # a 24 V bridge: the 10 V limit stays the clamp
+    assert "LFJC_BOARD_PWM_VOLTAGE_LIMIT 10.0 " in wrappers.board_header(hv)
+    assert board.output_stage_problem(hv, "_pwm") is None
+    old = parse_config(default_text.split("\n[stm32]")[0])   # a config from before [stm32]
+    assert old.stm32 == cfg.stm32
 
 
 @pytest.mark.parametrize("extra, what", [([], "--port"), (["--port", "unix:/nonexistent", "--fast"], "--fast"),

@@ -16,6 +16,8 @@
 
 #include "io.h"
 #include "io_code.h"
+#include "lfjc_api.h"
+#include "lfjc_board.h"
 #include "link.h"
 #include "stm32f4_regs.h"
 
@@ -29,17 +31,30 @@
 #define PWM_HZ 20000u
 #define PWM_PERIOD (TIMCLK_HZ / PWM_HZ)    /* 4200 counts */
 const int32_t IO_ZERO_CODE = 0;
-const double IO_VOLTS_PER_CODE = 10.0 / (double)PWM_PERIOD;  /* duty 1 = the bridge supply, 10 V */
+/* Duty 1 = the bridge supply ([stm32].pwm_supply); the duty is capped at pwm_max_duty. */
+const double IO_VOLTS_PER_CODE = LFJC_BOARD_PWM_SUPPLY_V / (double)PWM_PERIOD;
+#define IO_REACH_V LFJC_BOARD_PWM_VOLTAGE_LIMIT
 #else
 const int32_t IO_ZERO_CODE = 2048;
 const double IO_VOLTS_PER_CODE = 20.0 / 4096.0;
+/* The bipolar stage maps codes 0..4095 to -10..+10 V; with the buffer on, the DAC swings
+ * 0.2 V to VDDA - 0.2 V only: +/-[stm32].output_range is what reaches the amplifier. */
+#define IO_REACH_V LFJC_BOARD_DAC_VOLTAGE_LIMIT
 #endif
-/* The output's full scale, +-10 V: the bipolar stage (DAC) or the bridge supply (PWM). A
- * command beyond it is not a command the supervisor lets through (it clamps to
- * LFJC_VOLTAGE_LIMIT, at most the config's output range): it gives 0 V. */
-#define IO_RANGE_V 10.0
-
+/* The largest code magnitude written: the stage's reach (lfjc_board.h: the smaller of
+ * [limits].voltage_limit and what the DAC swing or the capped duty gives), rounded down.
+ * A command up to the law's limit saturates there; one beyond it, never let through by the
+ * supervisor, gives the 0 V code (io_code.h). */
+#define IO_TOP_CODE ((double)(int32_t)(IO_REACH_V / IO_VOLTS_PER_CODE_LIT + 1e-9)) /* 1e-9: 9.5 V at 10/4200 V is 3990, not 3989.999... */
+#ifdef LFJC_OUTPUT_PWM
+#define IO_VOLTS_PER_CODE_LIT (LFJC_BOARD_PWM_SUPPLY_V / (double)PWM_PERIOD)
+#else
+#define IO_VOLTS_PER_CODE_LIT (20.0 / 4096.0)
+#endif
 static uint32_t core_hz;
+#ifdef LFJC_OUTPUT_PWM
+static int pwm_negative; /* the direction pin's state */
+#endif
 
 static int wait_set(volatile uint32_t *reg, uint32_t mask, uint32_t value)
 {
@@ -110,19 +125,25 @@ void io_debug_unfreeze_watchdogs(void)
 uint32_t io_init(void)
 {
     io_debug_unfreeze_watchdogs();
-    core_hz = clock_init();
+    /* The output pins first, on the reset clock: from reset until here they float (inputs),
+     * which the board's pull-downs hold low (README, "Wiring"); now they are driven low. */
     RCC_AHB1ENR |= RCC_AHB1ENR_GPIOAEN | RCC_AHB1ENR_GPIOBEN;
+    (void)RCC_AHB1ENR;
+    pin_write(GPIOB_BASE, 0u, 0);
+    pin_mode(GPIOB_BASE, 0u, GPIO_MODE_OUT, 0u);
+#ifdef LFJC_OUTPUT_PWM
+    pin_write(GPIOB_BASE, 6u, 0);
+    pin_mode(GPIOB_BASE, 6u, GPIO_MODE_OUT, 0u);
+    pin_write(GPIOB_BASE, 7u, 0);
+    pin_mode(GPIOB_BASE, 7u, GPIO_MODE_OUT, 0u);
+#endif
+    core_hz = clock_init();
     RCC_APB1ENR |= RCC_APB1ENR_TIM2EN | RCC_APB1ENR_TIM3EN | RCC_APB1ENR_TIM4EN | RCC_APB1ENR_TIM5EN |
                    RCC_APB1ENR_USART2EN | RCC_APB1ENR_DACEN;
     (void)RCC_APB1ENR;             /* a read back orders the enable before the first access */
 
-    /* Amplifier disabled first, then the 0 V output, then the rest. */
-    pin_write(GPIOB_BASE, 0u, 0);
-    pin_mode(GPIOB_BASE, 0u, GPIO_MODE_OUT, 0u);
+    /* Amplifier disabled and output pins low (above), then the 0 V output, then the rest. */
 #ifdef LFJC_OUTPUT_PWM
-    pin_write(GPIOB_BASE, 7u, 0);
-    pin_mode(GPIOB_BASE, 7u, GPIO_MODE_OUT, 0u);
-    pin_mode(GPIOB_BASE, 6u, GPIO_MODE_AF, 2u);            /* TIM4_CH1 */
     TIM_PSC(TIM4_BASE) = 0;
     TIM_ARR(TIM4_BASE) = PWM_PERIOD - 1u;
     TIM_CCR1(TIM4_BASE) = 0;
@@ -130,6 +151,8 @@ uint32_t io_init(void)
     TIM_CCER(TIM4_BASE) = TIM_CCER_CC1E;
     TIM_EGR(TIM4_BASE) = TIM_EGR_UG;
     TIM_CR1(TIM4_BASE) = TIM_CR1_ARPE | TIM_CR1_CEN;
+    /* The pin goes to the timer only once the timer drives duty 0 (low). */
+    pin_mode(GPIOB_BASE, 6u, GPIO_MODE_AF, 2u);            /* TIM4_CH1 */
 #else
     pin_mode(GPIOA_BASE, 4u, GPIO_MODE_ANALOG, 0u);         /* DAC_OUT1 */
     /* The 0 V code first: with no trigger (TEN1 = 0) DHR goes to DOR one APB1 cycle after
@@ -180,13 +203,13 @@ int io_loop_timer_setup(uint32_t rate_hz)
 uint32_t io_stamp(void) { return DWT_CYCCNT; }
 uint32_t io_stamp_hz(void) { return core_hz; }
 
-/* io_code.h: saturated within +-IO_RANGE_V; NaN, +-inf and anything beyond it: 0 V. */
+/* io_code.h: saturated at +-IO_TOP_CODE; NaN, +-inf and anything beyond the law's limit: 0 V. */
 int32_t io_volts_to_code(double volts)
 {
 #ifdef LFJC_OUTPUT_PWM
-    return io_code_of(volts, IO_VOLTS_PER_CODE, -(double)PWM_PERIOD, (double)PWM_PERIOD, IO_RANGE_V, IO_ZERO_CODE);
+    return io_code_of(volts, IO_VOLTS_PER_CODE, -IO_TOP_CODE, IO_TOP_CODE, LFJC_VOLTAGE_LIMIT, IO_ZERO_CODE);
 #else
-    return io_code_of(volts, IO_VOLTS_PER_CODE, -2048.0, 2047.0, IO_RANGE_V, IO_ZERO_CODE);
+    return io_code_of(volts, IO_VOLTS_PER_CODE, -IO_TOP_CODE, IO_TOP_CODE, LFJC_VOLTAGE_LIMIT, IO_ZERO_CODE);
 #endif
 }
 
@@ -214,8 +237,18 @@ void io_write_code(int32_t code, int final)
 {
     (void)final;
 #ifdef LFJC_OUTPUT_PWM
-    pin_write(GPIOB_BASE, 7u, code < 0);
-    TIM_CCR1(TIM4_BASE) = (uint32_t)(code < 0 ? -code : code);
+    /* The duty register is preloaded (it takes effect at the next period) and the direction
+     * pin at once: on a change of direction the duty goes to 0 now (UG loads it), then the
+     * pin turns, then the new duty follows at the next period. The bridge never drives the
+     * old duty the new way. */
+    const int neg = code < 0;
+    if (neg != pwm_negative) {
+        TIM_CCR1(TIM4_BASE) = 0;
+        TIM_EGR(TIM4_BASE) = TIM_EGR_UG;
+        pin_write(GPIOB_BASE, 7u, neg);
+        pwm_negative = neg;
+    }
+    TIM_CCR1(TIM4_BASE) = (uint32_t)(neg ? -code : code);
 #else
     DAC_DHR12R1 = (uint32_t)code;
 #endif
@@ -225,6 +258,7 @@ void io_safe_output(void)
 {
 #ifdef LFJC_OUTPUT_PWM
     TIM_CCR1(TIM4_BASE) = 0;
+    TIM_EGR(TIM4_BASE) = TIM_EGR_UG;   /* 0 duty now, not at the end of the period */
 #else
     DAC_DHR12R1 = (uint32_t)IO_ZERO_CODE;
 #endif

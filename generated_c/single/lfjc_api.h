@@ -36,7 +36,7 @@ typedef struct { lfjc_real r, r_d1, r_d2, r_d3, r_d4; } lfjc_ref;
 #define LFJC_REF_AMPLITUDE       0.02f                      /* m */
 #define LFJC_REF_OFFSET          0.0f                       /* m */
 #define LFJC_REF_DURATION        10.0f                      /* s */
-#define LFJC_CONFIG_SHA256       "07560089933aa572f106f89ec67d4dde23cbbb5647f055335dc867356deeb9d2" /* SHA-256 of the config file's bytes */
+#define LFJC_CONFIG_SHA256       "6c52720561cec5e136d61ece0d5559231aad97f4fc769f853a6f406aad42ef8d" /* SHA-256 of the config file's bytes */
 #define LFJC_CASADI_VERSION      "3.8.2"                    /* CasADi that wrote the *_casadi.c files */
 
 #endif /* LFJC_API_H */

@@ -534,6 +534,33 @@ class RigParams:
         return None
 
 
+@dataclass(frozen=True)
+class STM32Params:
+    """The NUCLEO-F446RE image's output stage (firmware_harness/stm32f4/; not law data: it
+    reaches the image as ``lfjc_board.h``). The board's supervisor clamps the command to the
+    smaller of ``[limits].voltage_limit`` and what the stage can give; ``lfjc flash`` refuses a
+    config whose law saturates above that (the law would count on volts the stage cannot
+    give). The supervisor's rig checks (braking zone, RMS limit) come from ``[rig]``."""
+
+    output_range: float = bounded("V", 1.0, 50.0, "an amplifier's input range after a bipolar stage",
+                                  "what the DAC image reaches, +/-: the DAC buffer's swing times the analog stage")
+    pwm_supply: float = bounded("V", 1.0, 60.0, "an H-bridge's supply voltage", "bridge supply: the PWM image's volts at 100 % duty")
+    pwm_max_duty: float = bounded("-", 0.5, 1.0, "a bridge needs off-time for its bootstrap drivers; 1 = no cap",
+                                  "largest PWM duty the image writes")
+
+    # A config written before this section existed loads with these (its values were the
+    # image's constants then, except the output range: the stage never reached 10 V).
+    DEFAULTS = {"output_range": 8.78, "pwm_supply": 10.0, "pwm_max_duty": 0.95}
+
+    def pwm_range(self) -> float:
+        return self.pwm_supply * self.pwm_max_duty
+
+
+# Sections a config may leave out: built from the class's DEFAULTS (an older project's config
+# keeps loading). Every other section is required.
+OPTIONAL_SECTIONS = ("stm32",)
+
+
 SECTIONS: dict[str, type] = {
     "plant": PlantParams,
     "hardware": HardwareParams,
@@ -547,6 +574,7 @@ SECTIONS: dict[str, type] = {
     "agdi": AGDIGains,
     "twin": TwinParams,
     "rig": RigParams,
+    "stm32": STM32Params,
 }
 
 
@@ -906,6 +934,9 @@ def parse_config(text: str, path: str = "<string>") -> Config:
             raise ConfigError(f"{path}: [{name}]: unknown section")
     sections = {}
     for name, cls in SECTIONS.items():
+        if name not in data and name in OPTIONAL_SECTIONS:
+            sections[name] = build_section(name, cls, dict(cls.DEFAULTS), path)
+            continue
         if name not in data:
             raise ConfigError(f"{path}: [{name}]: missing section")
         sections[name] = build_section(name, cls, data[name], path)

@@ -139,6 +139,21 @@ def build_images(build_dir: Path | None = None, generated_dir: Path | None = Non
 
 
 
+def output_stage_problem(cfg, variant: str = "") -> str | None:
+    """Why the image ``variant`` ("" DAC or "_gains": the DAC stage; "_pwm": the bridge) would
+    clamp the law's command below the law's own saturation, or None. The board clamps to the
+    smaller of ``[limits].voltage_limit`` and what its stage reaches (``lfjc_board.h``); a law
+    whose saturation is above that counts on volts that never arrive (anti-windup, AGDI's
+    adaptation freeze)."""
+    lim, st = cfg.limits.voltage_limit, cfg.stm32
+    reach, what = ((st.pwm_range(), f"[stm32].pwm_supply x pwm_max_duty = {st.pwm_range():g} V")
+                   if variant == "_pwm" else (st.output_range, f"[stm32].output_range = +/-{st.output_range:g} V"))
+    if lim <= reach:
+        return None
+    return (f"[limits].voltage_limit = {lim:g} V exceeds what the board's output stage reaches ({what}): "
+            f"set [limits].voltage_limit <= {reach:g} and run 'lfjc codegen'")
+
+
 def openocd_command(elf: Path, probe: str = "stlink") -> list[str]:
     """The OpenOCD call that writes ``elf`` to the NUCLEO-F446RE's flash over its ST-LINK,
     verifies it and resets the board."""
