@@ -159,6 +159,10 @@ def generate(cfg, controllers=CONTROLLERS) -> dict[str, bytes]:
             "cflags": CFLAGS,
         },
         "files": {rel: hashlib.sha256(data).hexdigest() for rel, data in sorted(files.items())},
+        # What a reader of the tree needs of each law without parsing its C (the host side of
+        # the board link reads the diagnostic names here).
+        "laws": {law.name: {"param_names": list(law.param_names), "diag_names": list(law.diag_names),
+                            "structure_sha256": hashes[law.name]} for law in laws},
     }
     files[MANIFEST] = (json.dumps(manifest, indent=2, sort_keys=True) + "\n").encode("utf-8")
     return files

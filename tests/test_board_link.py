@@ -236,6 +236,12 @@ static uint32_t *slot(uint32_t a)
 _REGS_MAIN = "#define RESET_VALUE 0u\n" + _FAKE_BLOCK + r"""
 volatile uint32_t *fake_reg(uint32_t a)
 {
+#ifdef CLOCK_OK   /* the oscillators answer: RCC_CR's ready flags follow their ON bits, SWS follows SW */
+    if (a == 0x40023800u)
+        *slot(a) |= ((*slot(a) >> 16) & 1u) << 17 | ((*slot(a) >> 24) & 1u) << 25;
+    if (a == 0x40023808u)
+        *slot(a) = (*slot(a) & ~0xCu) | ((*slot(a) & 3u) << 2);
+#endif
     if (a == 0x40007400u || a == 0x40007408u || a == 0xE0042008u || a == 0x40003000u)
         printf("%08x %u %u %u\n", (unsigned)a, (unsigned)*slot(0x40007400u), (unsigned)*slot(0x40007408u),
                (unsigned)*slot(0xE0042008u));
@@ -244,7 +250,7 @@ volatile uint32_t *fake_reg(uint32_t a)
 int main(void)
 {
     *slot(0xE0042008u) = 0x1800u | 0x3u;   /* as OpenOCD leaves it, and two timer freeze bits */
-    (void)io_init();
+    printf("hz %u\n", (unsigned)io_init());
     io_watchdog_start();
     printf("init %u %u %u\n", (unsigned)*slot(0x40007400u), (unsigned)*slot(0x40007408u), (unsigned)*slot(0xE0042008u));
     *slot(0xE0042008u) |= 0x1800u;          /* a debugger attached since */
@@ -368,9 +374,10 @@ def test_the_dac_holds_zero_volts_before_it_is_enabled_and_a_halt_does_not_freez
     """io_init against a fake register block: DAC_DHR12R1 holds the 0 V code at every
     access after DAC_CR's EN1 is set; DBG_IWDG_STOP and DBG_WWDG_STOP are cleared (other
     freeze bits kept) before the watchdog is started, and again at each run's open."""
-    exe = _compile(tmp_path, "regs", _REGS_MAIN, fake_regs=True)
+    exe = _compile(tmp_path, "regs", _REGS_MAIN, ["-DCLOCK_OK"], fake_regs=True)
     lines = subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout.splitlines()
-    trace = [ln.split() for ln in lines if not ln.startswith(("init", "open"))]
+    assert "hz 168000000" in lines
+    trace = [ln.split() for ln in lines if not ln.startswith(("init", "open", "hz"))]
     init = [ln for ln in lines if ln.startswith("init")][0].split()
     opened = [ln for ln in lines if ln.startswith("open")][0].split()
     assert (int(init[1]) & 1, int(init[2]), int(init[3])) == (1, ZERO, 0x3)
@@ -380,6 +387,20 @@ def test_the_dac_holds_zero_volts_before_it_is_enabled_and_a_halt_does_not_freez
     assert all(dhr == ZERO for _, cr, dhr, _ in states if cr & 1), states
     kr = [fz for a, _, _, fz in states if a == "40003000"]
     assert kr and all(fz & 0x1800 == 0 for fz in kr), states
+
+
+@_need_gcc
+def test_a_clock_failure_leaves_zero_volts_and_no_watchdog_to_reset_the_board(tmp_path):
+    """With no HSE (the ready flags never come), io_init gives up within its bounded waits and
+    reports 0 Hz; the DAC holds the 0 V code, and the watchdog is not started (nothing would
+    reload it: the board would reset every 10 ms instead of answering that runs are refused)."""
+    exe = _compile(tmp_path, "noclk", _REGS_MAIN, fake_regs=True)
+    lines = subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout.splitlines()
+    assert "hz 0" in lines
+    trace = [ln.split() for ln in lines if not ln.startswith(("init", "open", "hz"))]
+    assert not [t for t in trace if t[0] == "40003000"], "the IWDG was touched after a clock failure"
+    init = [ln for ln in lines if ln.startswith("init")][0].split()
+    assert int(init[2]) == ZERO
 
 
 def test_the_frames_are_one_definition_the_c_compiler_lays_out_as_the_host_reads(tmp_path):

@@ -16,6 +16,7 @@ import json
 import shutil
 import struct
 import subprocess
+import time
 
 import pytest
 
@@ -217,6 +218,25 @@ def test_a_non_finite_measurement_stops_at_the_zero_volt_code(build):
 
 
 @pytest.mark.slow
+def test_the_board_image_with_no_clock_answers_and_refuses_runs_with_the_reason(build):
+    """The board image itself (not the emulation's I/O) under QEMU, whose netduinoplus2 has no
+    RCC: the HSE never becomes ready, which is a clock failure. The image stays up on the HSI
+    (no watchdog started that nothing would reload) and answers: the hello frame reports 0 Hz,
+    'start' is refused with the reason, and `lfjc run --daq serial` stops before any run with
+    one line saying why."""
+    with _emulation(build, image=board.IMAGE) as emu:
+        with board.Link(emu.port, 5.0) as link:
+            h = link.hello(5.0)
+            assert h.cpu_hz == 0
+            link.command("ctrl lqr", 5.0)
+            with pytest.raises(board.BoardError, match="clock or the loop timer"):
+                link.command("start 100", 5.0)
+            time.sleep(0.3)
+            assert link.status(5.0)["state"] == "idle"
+        with pytest.raises(board.BoardError, match="clock did not start"):
+            board.run_serial(emu.port, "lqr", "square", 0.2, 0.02, 100, timeout=5.0)
+
+
 def test_an_open_estop_input_stops_the_run_at_the_zero_volt_code(build):
     """The board's E-stop input (the virtual cart's flag in emulation, PB5 on the board) is
     checked by the shared supervisor every sample, as the host harness checks its digital line."""

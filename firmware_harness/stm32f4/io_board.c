@@ -72,6 +72,10 @@ static uint32_t clock_init(void)
     RCC_CR |= RCC_CR_HSEON;
     if (wait_set(&RCC_CR, RCC_CR_HSERDY, RCC_CR_HSERDY) != 0)
         return 0;
+    /* Clock security: an HSE that stops later switches the core to the HSI and raises the
+     * NMI, which is the fault path (startup.c: 0 V code, amplifier off, fault frame, then
+     * the watchdog's reset; after it this function finds no HSE and runs are refused). */
+    RCC_CR |= RCC_CR_CSSON;
     RCC_PLLCFGR = RCC_PLLCFGR_PLLM(HSE_HZ / 1000000u) | RCC_PLLCFGR_PLLN(336u) | RCC_PLLCFGR_PLLP(2u) |
                   RCC_PLLCFGR_PLLSRC_HSE | RCC_PLLCFGR_PLLQ(7u) | RCC_PLLCFGR_PLLR(2u);
     RCC_CR |= RCC_CR_PLLON;
@@ -287,6 +291,12 @@ int io_can_sleep(void) { return 1; }
 
 void io_watchdog_start(void)
 {
+    /* Not when the clock failed: no run can start (fw.c refuses 'start'), the output holds
+     * the 0 V code with the amplifier off, and nothing would reload it (the loop timer is
+     * not set up): the board would reset every 10 ms and never answer the host. It stays up
+     * on the HSI instead and reports the failure (hello frame: cpu_hz 0). */
+    if (core_hz == 0)
+        return;
     RCC_CSR |= RCC_CSR_LSION;
     IWDG_KR = IWDG_KEY_START;            /* starts the LSI too */
     IWDG_KR = IWDG_KEY_UNLOCK;

@@ -430,12 +430,15 @@ def stamps_to(hello: Hello, stamps: int) -> int:
 
 
 def diag_names(controller: str, generated_dir: Path | None = None) -> list[str]:
-    """``lfjc_<controller>_diag_names`` as the generated C defines them."""
-    src = Path(generated_dir or GENERATED_DIR) / "single" / f"lfjc_{controller}.c"
-    m = re.search(r"lfjc_%s_diag_names\[[^\]]*\]\s*=\s*\{(.*?)\};" % controller, src.read_text(), re.S)
-    if m is None:
-        raise BoardError(f"{src}: no lfjc_{controller}_diag_names")
-    return re.findall(r'"([^"]*)"', m.group(1))
+    """``lfjc_<controller>_diag_names`` of the generated tree, as its manifest lists them."""
+    path = Path(generated_dir or GENERATED_DIR) / "manifest.json"
+    try:
+        laws = json.loads(path.read_text())["laws"]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise BoardError(f"{path}: no law list ({exc.__class__.__name__}): run 'lfjc codegen' again") from None
+    if controller not in laws:
+        raise BoardError(f"{path}: no law {controller!r} (the tree has {', '.join(sorted(laws))})")
+    return list(laws[controller]["diag_names"])
 
 
 def _fmt(v: float) -> str:
@@ -580,6 +583,10 @@ def run_serial(port: str, controller: str, reference: str, frequency: float, amp
         if config_sha256 is not None and h.config_sha256 != config_sha256:
             raise BoardError(f"the board's image was built from another config ({h.config_sha256[:12]}..., "
                              f"expected {config_sha256[:12]}...): flash it again with 'lfjc flash --board stm32f4'")
+        if h.io == "board" and h.cpu_hz == 0:   # the emulation's I/O has no clock set-up (0 Hz)
+            raise BoardError("the board's clock did not start (no HSE from the ST-LINK's MCO, or the PLL did not "
+                             "lock): it runs on its 16 MHz HSI and refuses runs"
+                             + (f"; its last reset: {', '.join(h.reset_causes)}" if h.reset_causes else ""))
         check_controller(h, controller)
         st = link.status(timeout)
         if st["state"] != "idle":
