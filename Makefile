@@ -2,7 +2,8 @@
 # Both bootstrap a local virtual environment (.venv) from nothing first.
 #
 #   make check   the fast tier: every test not marked slow, arm, system or docs (<= 60 s)
-#   make test    the whole suite (what CI runs, .ci/run), in two processes (pytest-xdist)
+#   make test    the whole suite but the exhaustive checks, in two processes (pytest-xdist)
+#   make exhaustive  the checks over every float of a range (CI, .ci/run, runs both)
 #   make bench   the simulation-core benchmark (benchmarks/bench_sim.py)
 
 PYTHON ?= python3
@@ -14,9 +15,9 @@ PYTEST := $(BIN)/python -m pytest
 # Two worker processes, tests handed out as workers free up; the session's builds (harness,
 # STM32 and PIL images) are made once and shared (tests/conftest.py).
 XDIST  := -n 2 --dist worksteal
-FAST   := not slow and not arm and not system and not docs
+FAST   := not slow and not arm and not system and not docs and not exhaustive
 
-.PHONY: demo test check bench clean venv
+.PHONY: demo test check exhaustive bench clean venv
 
 venv: $(STAMP)
 
@@ -35,10 +36,13 @@ demo: $(STAMP)
 	$(BIN)/lfjc demo --out $(OUT)
 
 test: $(STAMP)
-	$(PYTEST) -q $(XDIST)
+	$(PYTEST) -q $(XDIST) -m "not exhaustive"
+
+exhaustive: $(STAMP)
+	$(PYTEST) -q $(XDIST) -m exhaustive
 
 check: $(STAMP)
-	$(PYTEST) -q -m "$(FAST)"
+	$(PYTEST) -q $(XDIST) -m "$(FAST)"
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_sim.py

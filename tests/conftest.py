@@ -2,7 +2,8 @@
 suite is required there, and ``.ci/run`` installs what each part needs.
 
 Tiers (markers registered in pyproject.toml, ``--strict-markers``): ``slow``, ``arm``,
-``system``, ``docs``; ``make check`` runs the tests with none of them, ``make test`` all.
+``system``, ``docs``, ``exhaustive``; ``make check`` runs the tests with none of them,
+``make test`` all but ``exhaustive``, ``make exhaustive`` those (CI runs both).
 
 What is built is built once per session, into temporary directories, by the fixtures below
 (``built_project`` and the ones beside it); no test writes into the checkout, and the

@@ -403,6 +403,35 @@ def test_a_clock_failure_leaves_zero_volts_and_no_watchdog_to_reset_the_board(tm
     assert int(init[2]) == ZERO
 
 
+@_need_gcc
+def test_the_host_link_baud_is_valid_on_the_pll_and_on_the_fallback_clock(tmp_path):
+    """USART2's BRR (usart_brr.h, RM0390 25.4.4): 2 Mbaud from APB1 at 42 MHz (PLL) with
+    oversampling by 16, and from the 16 MHz HSI after a clock failure with oversampling by 8
+    (by 16 its mantissa would be 0, an invalid setting); a clock too slow for any gives 0."""
+    src = tmp_path / "brr.c"
+    src.write_text('#include <stdio.h>\n#include "usart_brr.h"\nint main(void) {\n'
+                   '    static const unsigned f[][2] = {{42000000u, 2000000u}, {16000000u, 2000000u},\n'
+                   '        {42000000u, 115200u}, {16000000u, 115200u}, {84000000u, 2000000u}, {20000000u, 2000000u}, {12000000u, 2000000u},\n'
+                   '        {8000000u, 2000000u}};\n'
+                   '    unsigned i;\n    for (i = 0; i < sizeof f / sizeof f[0]; i++) {\n'
+                   '        int o8; unsigned b = usart_brr(f[i][0], f[i][1], &o8);\n'
+                   '        printf("%u %d %.6f\\n", b, o8, usart_baud(f[i][0], b, o8) / f[i][1] - 1.0);\n    }\n'
+                   '    return 0;\n}\n')
+    exe = tmp_path / "brr"
+    subprocess.run(["gcc", "-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", f"-I{FW}", str(src), "-o", str(exe)],
+                   check=True)
+    rows = [ln.split() for ln in subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout.splitlines()]
+    got = [(int(b), int(o8), round(float(err), 4)) for b, o8, err in rows]
+    assert got == [(21, 0, 0.0),            # 42 MHz: USARTDIV 1.3125 by 16
+                   (0x10, 1, 0.0),          # 16 MHz (HSI): USARTDIV 1.0 by 8
+                   (365, 0, -0.0011),       # 42 MHz, 115200 baud
+                   (139, 0, -0.0008),       # 16 MHz, 115200 baud
+                   (42, 0, 0.0),            # 84 MHz (APB2)
+                   (0x12, 1, 0.0),          # 20 MHz: USARTDIV 1.25 by 8, BRR[3] clear
+                   (0, 0, -1.0),            # 12 MHz: fewer than 8 clocks a bit, no setting
+                   (0, 0, -1.0)]
+
+
 def test_the_frames_are_one_definition_the_c_compiler_lays_out_as_the_host_reads(tmp_path):
     """lfjc_link_frames.h (generated from lfjc.core.link_schema) carries compile-time checks of
     every struct's size and field offsets; the host's struct formats come from the same schema.

@@ -21,4 +21,15 @@ typedef struct {
 /* Sample k, t_k = k T_s. */
 lfjc_ref ref_sample(const ref_config *c, long k);
 
+/* The same samples from the config's values converted once (ref_prepare, after every change
+ * of the config): what ref_sample does without the per-sample conversions from double. */
+typedef struct {
+    ref_shape shape;
+    double T_s;
+    lfjc_real T_s_r, frequency, amplitude, offset;
+    int t_exact;   /* T_s is an lfjc_real value */
+} ref_prepared;
+void ref_prepare(const ref_config *c, ref_prepared *p);
+lfjc_ref ref_sample_prepared(const ref_prepared *p, long k);
+
 #endif

@@ -1,6 +1,7 @@
 #include "supervisor.h"
 
 #include <math.h>
+#include <stdint.h>
 #include <string.h>
 
 #include "lfjc_plant.h"
@@ -12,6 +13,82 @@
  * change for 0.1 s while driven means a dead encoder or a blocked cart. */
 #define SUP_STALL_VOLTS 0.5
 #define SUP_STALL_TIME_S 0.1
+
+/* sup_real (supervisor.h). In float, a comparison of a float value with a limit gives the
+ * double comparison's answer when the limit is rounded the right way (x > L is x > the
+ * largest float <= L; x >= L is x >= the smallest float >= L). The two sums whose float
+ * rounding could move them across their limit, |pos - prev_pos| (jump) and
+ * |pos| + coast * speed (braking zone), are computed in float with a relative error of at
+ * most 3 * 2^-24 (and the double sums with at most 2^-52); where the float sum is within
+ * SUP_BAND (2^-18) of the limit, the double sum decides, so the decision is the double one
+ * for every input. */
+#ifdef LFJC_SUP_SINGLE
+#define SUP_FABS fabsf
+#define SUP_NEXTAFTER nextafterf
+#define SUP_BAND 0x1p-18
+/* The measurements are converted to sup_real unchanged only if they are floats. */
+typedef char sup_single_needs_float_measurements[sizeof(lfjc_real) == sizeof(sup_real) ? 1 : -1];
+/* p * v > 0 in double (exact for floats: no underflow) */
+#define SUP_OUTWARD(p, v) (((p) > 0.0f && (v) > 0.0f) || ((p) < 0.0f && (v) < 0.0f))
+#else
+#define SUP_FABS fabs
+#define SUP_NEXTAFTER nextafter
+#define SUP_BAND 0.0   /* double: the band is empty, every check is the plain double one */
+#define SUP_OUTWARD(p, v) ((p) * (v) > 0.0)
+#endif
+
+#ifdef LFJC_SUP_SINGLE
+/* (double)u * (double)u for a finite float u, from the bits: the square of a 24-bit
+ * significand has at most 48 bits, so the double product is exact and this is it (the
+ * M4F multiplies doubles in software). Zero and subnormal u take the double product. */
+static double sup_square(float u)
+{
+    uint32_t w, e;
+    uint64_t m, sq, bits;
+    double r;
+    memcpy(&w, &u, sizeof w);
+    e = (w >> 23) & 0xFFu;
+    if (e == 0u || e == 0xFFu)
+        return (double)u * (double)u;
+    m = (uint64_t)((w & 0x7FFFFFu) | 0x800000u);   /* |u| = m 2^(e - 150) */
+    sq = m * m;                                     /* 2^46 <= sq < 2^48 */
+    if (sq >> 47)                                   /* u^2 = 1.f 2^(2e - 253) */
+        bits = ((uint64_t)(2u * e - 253u + 1023u) << 52) | ((sq << 5) & 0xFFFFFFFFFFFFFull);
+    else                                            /* u^2 = 1.f 2^(2e - 254) */
+        bits = ((uint64_t)(2u * e - 254u + 1023u) << 52) | ((sq << 6) & 0xFFFFFFFFFFFFFull);
+    memcpy(&r, &bits, sizeof r);
+    return r;
+}
+
+/* a > b for doubles a, b >= +0 (neither NaN nor -0): their bit patterns order as integers. */
+static int sup_greater_nonneg(double a, double b)
+{
+    uint64_t x, y;
+    memcpy(&x, &a, sizeof x);
+    memcpy(&y, &b, sizeof y);
+    return x > y;
+}
+#else
+#define sup_square(u) ((u) * (u))
+#define sup_greater_nonneg(a, b) ((a) > (b))
+#endif
+
+/* The largest sup_real <= x and the smallest >= x (x finite). */
+static sup_real sup_below(double x)
+{
+    sup_real r = (sup_real)x;
+    if ((double)r > x)
+        r = SUP_NEXTAFTER(r, (sup_real)-INFINITY);
+    return r;
+}
+
+static sup_real sup_above(double x)
+{
+    sup_real r = (sup_real)x;
+    if ((double)r < x)
+        r = SUP_NEXTAFTER(r, (sup_real)INFINITY);
+    return r;
+}
 
 static const struct {
     int code;
@@ -82,6 +159,7 @@ void sup_init(supervisor *s, double T_s)
     memset(&s->x, 0, sizeof s->x);
     s->coast_m_per_mps = 0.0;
     s->rms_alpha = 0.0;
+    s->rms_limit_sq = 0.0;
     s->mean_square = 0.0;
     if (have_extras) {
         s->x = extras;
@@ -89,7 +167,56 @@ void sup_init(supervisor *s, double T_s)
             s->coast_m_per_mps = sup_coast_m_per_mps() * s->x.braking_margin;
         if (s->x.rms_limit_v > 0.0)
             s->rms_alpha = 1.0 - exp(-T_s / s->x.rms_window_s);
+        s->rms_limit_sq = s->x.rms_limit_v * s->x.rms_limit_v;
     }
+    s->rms_on = s->rms_alpha > 0.0;
+    s->position_limit = sup_below(s->position_limit_m);
+    s->voltage_limit = (sup_real)s->voltage_limit_v;
+    s->stall_above = sup_above(s->stall_volts);
+    s->jump_lo = sup_below(s->max_step_m * (1.0 - SUP_BAND));
+    s->jump_hi = sup_above(s->max_step_m * (1.0 + SUP_BAND));
+    s->brake_lo = sup_below(s->position_limit_m * (1.0 - SUP_BAND));
+    s->brake_hi = sup_above(s->position_limit_m * (1.0 + SUP_BAND));
+    s->coast = (sup_real)s->coast_m_per_mps;
+}
+
+void sup_limit_voltage(supervisor *s, double limit_v)
+{
+    if (limit_v < s->voltage_limit_v) {
+        s->voltage_limit_v = limit_v;
+        s->voltage_limit = sup_below(limit_v);
+    }
+}
+
+/* |a - b| > max_step_m * gap, in double (a, b are sup_real values) */
+static int sup_jump_double(const supervisor *s, sup_real a, sup_real b, long gap)
+{
+    return fabs((double)a - (double)b) > s->max_step_m * (double)gap;
+}
+
+/* |a - b| > max_step_m * gap: the double answer (see SUP_BAND) */
+static int sup_jump(const supervisor *s, sup_real a, sup_real b, long gap)
+{
+    const sup_real d = SUP_FABS(a - b);
+    if (gap != 1)
+        return sup_jump_double(s, a, b, gap);
+    if (d > s->jump_hi)
+        return 1;
+    if (d < s->jump_lo)
+        return 0;
+    return sup_jump_double(s, a, b, 1);
+}
+
+/* ap + coast_m_per_mps * speed > position_limit_m (ap = |pos|, speed >= 0): the double
+ * answer (see SUP_BAND) */
+static int sup_past_braking(const supervisor *s, sup_real ap, sup_real speed)
+{
+    const sup_real v = ap + s->coast * speed;
+    if (v > s->brake_hi)
+        return 1;
+    if (v < s->brake_lo)
+        return 0;
+    return (double)ap + s->coast_m_per_mps * (double)speed > s->position_limit_m;
 }
 
 void sup_note_skipped(supervisor *s, long periods)
@@ -100,20 +227,20 @@ void sup_note_skipped(supervisor *s, long periods)
 
 fw_cause sup_check_measurement(supervisor *s, const lfjc_meas *y)
 {
-    const double pos[2] = {y->x_c, y->x_jc};
+    const sup_real pos[2] = {(sup_real)y->x_c, (sup_real)y->x_jc};
     int i;
     if (!isfinite(y->x_c) || !isfinite(y->x_jc) || !isfinite(y->v_c) || !isfinite(y->v_jc))
         return FW_SENSOR_NONFINITE;
     if (s->have_prev) {
-        const double max_step = s->max_step_m * (double)s->gap;
+        const long gap = s->gap;
         s->gap = 1;
         for (i = 0; i < 2; i++)
-            if (fabs(pos[i] - s->prev_pos[i]) > max_step)
+            if (sup_jump(s, pos[i], s->prev_pos[i], gap))
                 return FW_SENSOR_JUMP;
         /* The previous command is what moved (or failed to move) the cart. Only a
          * drive of one sign counts: chattering about a point can hold the count. */
-        if (fabs(s->prev_u) >= s->stall_volts && pos[0] == s->prev_pos[0]) {
-            int sign = s->prev_u > 0.0 ? 1 : -1;
+        if (SUP_FABS(s->prev_u) >= s->stall_above && pos[0] == s->prev_pos[0]) {
+            int sign = s->prev_u > 0 ? 1 : -1;
             if (s->frozen > 0 && sign != s->frozen_sign)
                 s->frozen = 0;
             s->frozen_sign = sign;
@@ -124,16 +251,16 @@ fw_cause sup_check_measurement(supervisor *s, const lfjc_meas *y)
         }
     }
     for (i = 0; i < 2; i++)
-        if (fabs(pos[i]) > s->position_limit_m)
+        if (SUP_FABS(pos[i]) > s->position_limit)
             return FW_POSITION_LIMIT;
     if (s->x.estop != NULL && s->x.estop(s->x.estop_ctx) == 1)
         return FW_ESTOP;
     if (s->x.braking_zone) {
         /* Moving outward, a cart must be able to coast to rest at 0 V before the limit. */
-        const double vel[2] = {y->v_c, y->v_jc};
-        const double speed = fabs(vel[0]) > fabs(vel[1]) ? fabs(vel[0]) : fabs(vel[1]);
+        const sup_real vel[2] = {(sup_real)y->v_c, (sup_real)y->v_jc};
+        const sup_real speed = SUP_FABS(vel[0]) > SUP_FABS(vel[1]) ? SUP_FABS(vel[0]) : SUP_FABS(vel[1]);
         for (i = 0; i < 2; i++)
-            if (pos[i] * vel[i] > 0.0 && fabs(pos[i]) + s->coast_m_per_mps * speed > s->position_limit_m)
+            if (SUP_OUTWARD(pos[i], vel[i]) && sup_past_braking(s, SUP_FABS(pos[i]), speed))
                 return FW_BRAKING_ZONE;
     }
     s->prev_pos[0] = pos[0];
@@ -142,9 +269,9 @@ fw_cause sup_check_measurement(supervisor *s, const lfjc_meas *y)
     return FW_RUNNING;
 }
 
-fw_cause sup_check_command(supervisor *s, int ctrl_rc, double u, double *u_out)
+fw_cause sup_check_command(supervisor *s, int ctrl_rc, sup_real u, sup_real *u_out)
 {
-    *u_out = 0.0;
+    *u_out = 0;
     if (ctrl_rc == LFJC_ERR_NONFINITE)
         return FW_CONTROLLER_NONFINITE;
     if (ctrl_rc != 0)
@@ -153,15 +280,17 @@ fw_cause sup_check_command(supervisor *s, int ctrl_rc, double u, double *u_out)
         return FW_CONTROLLER_NONFINITE;
     /* The generated step already clamps; clamping again keeps the limit true even
      * for a controller that does not. */
-    if (u > s->voltage_limit_v)
-        u = s->voltage_limit_v;
-    if (u < -s->voltage_limit_v)
-        u = -s->voltage_limit_v;
-    if (s->rms_alpha > 0.0) {
+    if (u > s->voltage_limit)
+        u = s->voltage_limit;
+    if (u < -s->voltage_limit)
+        u = -s->voltage_limit;
+    if (s->rms_on) {
         /* Thermal limit: the running mean square of the motor voltage over rms_window_s. */
-        s->mean_square += s->rms_alpha * (u * u - s->mean_square);
-        if (s->mean_square > s->x.rms_limit_v * s->x.rms_limit_v) {
-            s->prev_u = 0.0;
+        /* mean_square stays >= +0: it starts at +0 and moves by alpha (0 < alpha < 1) of the
+         * way towards u^2 >= 0, the roundings included; rms_limit_sq >= +0. */
+        s->mean_square += s->rms_alpha * (sup_square(u) - s->mean_square);
+        if (sup_greater_nonneg(s->mean_square, s->rms_limit_sq)) {
+            s->prev_u = 0;
             return FW_VOLTAGE_RMS;
         }
     }

@@ -29,6 +29,9 @@ ARCH := -mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard
 # -fno-math-errno: sqrtf is the FPU instruction; nothing reads errno in the loop.
 OPT  := -O2 -ffunction-sections -fdata-sections -ffp-contract=off -fno-math-errno
 HAND_FLAGS       := -std=c99 -pedantic -Wall -Wextra -Werror
+# The shared supervisor (src/supervisor.h) checks in float: the FPU is single precision, and
+# its decisions are those of the host harness's double ones (see supervisor.c).
+BOARD_DEFS       := -DLFJC_SUP_SINGLE
 GEN_CASADI       ?= -std=c99 -Wall -Wextra -Wno-unused-parameter -Werror
 GEN_WRAPPERS     ?= -std=c99 -pedantic -Wall -Wextra -Werror
 GEN_SINGLE_EXTRA ?= -Wdouble-promotion -Wfloat-conversion
@@ -48,7 +51,7 @@ io_lfjc_stm32f4_gains   := io_board
 io_lfjc_stm32f4_emu     := io_emu
 io_lfjc_stm32f4_emu_gains := io_emu
 
-BUILD_KEY := $(GEN) | $(GEN_CASADI) | $(GEN_WRAPPERS) | $(GEN_SINGLE_EXTRA) | $(ARCH) $(OPT) $(HAND_FLAGS)
+BUILD_KEY := $(GEN) | $(GEN_CASADI) | $(GEN_WRAPPERS) | $(GEN_SINGLE_EXTRA) | $(ARCH) $(OPT) $(HAND_FLAGS) $(BOARD_DEFS)
 STAMP := $(BUILD)/build-key.txt
 $(shell mkdir -p '$(BUILD)/gen' && (echo '$(BUILD_KEY)' | cmp -s - '$(STAMP)' || echo '$(BUILD_KEY)' > '$(STAMP)'))
 
@@ -73,16 +76,16 @@ $(foreach f,$(GEN_CASADI_SRCS),$(eval $(BUILD)/gen/$(f).o: $(GEN)/$(f).c $(STAMP
 	$$(CC) $$(ARCH) $$(OPT) $$(GEN_CASADI) $$(GEN_SINGLE_EXTRA) -I$$(GEN) -MMD -MP -c $$< -o $$@))
 
 $(BUILD)/%.o: $(SRC)/%.c $(STAMP)
-	$(CC) $(ARCH) $(OPT) $(HAND_FLAGS) $(INC) -MMD -MP -c $< -o $@
+	$(CC) $(ARCH) $(OPT) $(HAND_FLAGS) $(BOARD_DEFS) $(INC) -MMD -MP -c $< -o $@
 $(BUILD)/%.o: $(HERE)/%.c $(STAMP)
-	$(CC) $(ARCH) $(OPT) $(HAND_FLAGS) $(INC) -MMD -MP -c $< -o $@
+	$(CC) $(ARCH) $(OPT) $(HAND_FLAGS) $(BOARD_DEFS) $(INC) -MMD -MP -c $< -o $@
 
 # $(1) = image name
 define image_rules
 $(BUILD)/$(1)_fw.o: $(HERE)/fw.c $(STAMP)
-	$$(CC) $$(ARCH) $$(OPT) $$(HAND_FLAGS) $$(INC) $(defs_$(1)) -MMD -MP -c $$< -o $$@
+	$$(CC) $$(ARCH) $$(OPT) $$(HAND_FLAGS) $$(BOARD_DEFS) $$(INC) $(defs_$(1)) -MMD -MP -c $$< -o $$@
 $(BUILD)/$(1)_io.o: $(HERE)/$(io_$(1)).c $(STAMP)
-	$$(CC) $$(ARCH) $$(OPT) $$(HAND_FLAGS) $$(INC) $(defs_$(1)) -MMD -MP -c $$< -o $$@
+	$$(CC) $$(ARCH) $$(OPT) $$(HAND_FLAGS) $$(BOARD_DEFS) $$(INC) $(defs_$(1)) -MMD -MP -c $$< -o $$@
 $(BUILD)/$(1).elf: $(BUILD)/$(1)_fw.o $(BUILD)/$(1)_io.o $(SHARED_OBJS) $(GEN_OBJS) $(HERE)/stm32f4.ld
 	$$(CC) $$(LDFLAGS) -Wl,-Map=$$(@:.elf=.map) -o $$@.tmp $$(filter %.o,$$^) $$(LDLIBS)
 	mv $$@.tmp $$@

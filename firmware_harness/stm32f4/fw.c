@@ -25,6 +25,9 @@
  * exchange was not complete: the cart's frame for this sample had not arrived (emulation;
  * the run stops, daq_read_error), or the previous interrupt had not finished before this
  * update event (the update flag was set again before the handler returned). */
+#ifdef __ARM_FEATURE_SIMD32
+#include <arm_acle.h>
+#endif
 #include <math.h>
 #include <stddef.h>
 #include <stdint.h>
@@ -33,12 +36,14 @@
 #include "controllers.h"
 #include "io.h"
 #include "lfjc_api.h"
+#include "lfjc_board.h"
 #include "lfjc_vfilter.h"
 #include "link.h"
 #include "link_parse.h"
 #include "refsig.h"
 #include "stm32f4_regs.h"
 #include "supervisor.h"
+#include "usart_brr.h"
 
 #ifndef LFJC_LINK_BAUD
 #define LFJC_LINK_BAUD 2000000u
@@ -74,22 +79,22 @@ typedef char host_timeout_in_range[
 
 /* The rig checks of the shared supervisor (src/supervisor.c sup_extras), on in every run: the
  * host harness turns them on from a --rig profile, whose values come from the config's
- * [rig] section; the board has no profile file, so they are build constants with the
- * shipped [rig] defaults (configs/lfjc_default.toml), -D to change them (0 turns the RMS
- * limit or the braking zone off). The hello frame reports them. The E-stop input
+ * [rig] section; the board has no profile file, so they are build constants from the same
+ * section, generated into lfjc_board.h by `lfjc codegen` (-D to override them; 0 turns the
+ * RMS limit or the braking zone off). The hello frame reports them. The E-stop input
  * (LFJC_SUP_ESTOP, on by default: io_estop_tripped, PB5 pulled up, open = stop) stops a
  * run as `estop`; a board without a switch needs PB5 tied to ground to run, or -DLFJC_SUP_ESTOP=0. */
 #ifndef LFJC_SUP_BRAKING_ZONE
-#define LFJC_SUP_BRAKING_ZONE 1
+#define LFJC_SUP_BRAKING_ZONE LFJC_BOARD_BRAKING_ZONE
 #endif
 #ifndef LFJC_SUP_BRAKING_MARGIN
-#define LFJC_SUP_BRAKING_MARGIN 1.5
+#define LFJC_SUP_BRAKING_MARGIN LFJC_BOARD_BRAKING_MARGIN
 #endif
 #ifndef LFJC_SUP_RMS_LIMIT_V
-#define LFJC_SUP_RMS_LIMIT_V 6.0
+#define LFJC_SUP_RMS_LIMIT_V LFJC_BOARD_RMS_LIMIT_V
 #endif
 #ifndef LFJC_SUP_RMS_WINDOW_S
-#define LFJC_SUP_RMS_WINDOW_S 10.0
+#define LFJC_SUP_RMS_WINDOW_S LFJC_BOARD_RMS_WINDOW_S
 #endif
 #ifndef LFJC_SUP_ESTOP
 #define LFJC_SUP_ESTOP 1
@@ -112,38 +117,97 @@ static volatile uint32_t heartbeat;     /* main loop progress, checked by the in
 static uint8_t tx_ring[TX_SIZE];
 static volatile uint32_t tx_head, tx_tail;
 
+static uint32_t tx_put_byte(uint32_t head, uint8_t b)
+{
+    tx_ring[head] = b;
+    return (head + 1u) & (TX_SIZE - 1u);
+}
+
+/* The check bytes are Fletcher-16 over type, length and payload (link.h): s1 = the sum of
+ * the bytes mod 255, s2 = the sum of the running s1 mod 255. tx_copy_sum copies n bytes and
+ * continues the two sums over them without reducing them; tx_frame reduces them mod 255 after
+ * at most TX_SUM_BLOCK bytes (the same residues: mod 255 commutes with the additions). s1
+ * starts below 3 * 255 and s2 below 6 * 255, so in between they stay below
+ * 765 + 255 * TX_SUM_BLOCK and (765 + 255 * TX_SUM_BLOCK) * (TX_SUM_BLOCK + 2) < 2^31. */
+#define TX_SUM_BLOCK 512u
+typedef char tx_sums_fit[((765u + 255u * TX_SUM_BLOCK) * (TX_SUM_BLOCK + 2u) < 0x7FFFFFFFu) ? 1 : -1];
+
+#ifdef __ARM_FEATURE_SIMD32
+/* Four bytes b0..b3 (the little-endian word w): s2 += 4 s1 + 4 b0 + 3 b1 + 2 b2 + b3 (two
+ * dual 16-bit multiply-accumulates, over the even and the odd bytes), s1 += b0 + b1 + b2 + b3
+ * (sum of absolute differences with 0). */
+static inline uint32_t tx_odd_bytes(uint32_t w)   /* b1 | b3 << 16 */
+{
+    uint32_t o;
+    __asm__("uxtb16 %0, %1, ror #8" : "=r"(o) : "r"(w));
+    return o;
+}
+#define TX_SUM_WORD(w, s1, s2)                                                                  \
+    do {                                                                                        \
+        (s2) += 4u * (s1);                                                                      \
+        (s2) = (uint32_t)__smlad((int32_t)__uxtb16(w), 0x00020004, (int32_t)(s2));              \
+        (s2) = (uint32_t)__smlad((int32_t)tx_odd_bytes(w), 0x00010003, (int32_t)(s2));          \
+        (s1) = __usada8((w), 0u, (s1));                                                         \
+    } while (0)
+#endif
+
+static void tx_copy_sum(uint8_t *dst, const uint8_t *src, uint32_t n, uint32_t *s1_io, uint32_t *s2_io)
+{
+    uint32_t s1 = *s1_io, s2 = *s2_io, i = 0;
+#ifdef __ARM_FEATURE_SIMD32
+    for (; i + 8u <= n; i += 8u) {
+        uint32_t w0, w1;
+        memcpy(&w0, src + i, sizeof w0);
+        memcpy(&w1, src + i + 4u, sizeof w1);
+        memcpy(dst + i, &w0, sizeof w0);
+        memcpy(dst + i + 4u, &w1, sizeof w1);
+        TX_SUM_WORD(w0, s1, s2);
+        TX_SUM_WORD(w1, s1, s2);
+    }
+#endif
+    for (; i < n; i++) {
+        dst[i] = src[i];
+        s1 += src[i];
+        s2 += s1;
+    }
+    *s1_io = s1;
+    *s2_io = s2;
+}
+
 /* Caller excludes the other writer (the main loop masks the timer interrupt). */
 static int tx_frame(uint8_t type, const void *payload, uint32_t len)
 {
     const uint8_t *p = payload;
     uint32_t head = tx_head, i;
-    uint32_t s1 = 0, s2 = 0;
-    uint8_t hdr[5];
+    uint32_t s1, s2;
     if (TX_SIZE - 1u - ((head - tx_tail) & (TX_SIZE - 1u)) < len + 7u)
         return -1;
-    hdr[0] = LINK_SYNC0;
-    hdr[1] = LINK_SYNC1;
-    hdr[2] = type;
-    hdr[3] = (uint8_t)(len & 0xFFu);
-    hdr[4] = (uint8_t)(len >> 8);
-    for (i = 0; i < 5u; i++) {
-        tx_ring[head] = hdr[i];
-        head = (head + 1u) & (TX_SIZE - 1u);
-        if (i >= 2u) {
-            s1 = (s1 + hdr[i]) % 255u;
-            s2 = (s2 + s1) % 255u;
-        }
+    head = tx_put_byte(head, LINK_SYNC0);
+    head = tx_put_byte(head, LINK_SYNC1);
+    head = tx_put_byte(head, type);
+    head = tx_put_byte(head, (uint8_t)(len & 0xFFu));
+    head = tx_put_byte(head, (uint8_t)(len >> 8));
+    s1 = type;
+    s2 = s1;
+    s1 += len & 0xFFu;
+    s2 += s1;
+    s1 += len >> 8;
+    s2 += s1;
+    for (i = 0; i < len;) {
+        /* up to the end of the ring, at most a block */
+        uint32_t n = len - i < TX_SIZE - head ? len - i : TX_SIZE - head;
+        if (n > TX_SUM_BLOCK)
+            n = TX_SUM_BLOCK;
+        tx_copy_sum(&tx_ring[head], p + i, n, &s1, &s2);
+        s1 %= 255u;
+        s2 %= 255u;
+        head = (head + n) & (TX_SIZE - 1u);
+        i += n;
     }
-    for (i = 0; i < len; i++) {
-        tx_ring[head] = p[i];
-        head = (head + 1u) & (TX_SIZE - 1u);
-        s1 = (s1 + p[i]) % 255u;
-        s2 = (s2 + s1) % 255u;
-    }
-    tx_ring[head] = (uint8_t)s1;
-    head = (head + 1u) & (TX_SIZE - 1u);
-    tx_ring[head] = (uint8_t)s2;
-    head = (head + 1u) & (TX_SIZE - 1u);
+    s1 %= 255u;   /* a frame without payload */
+    s2 %= 255u;
+    head = tx_put_byte(head, (uint8_t)s1);
+    head = tx_put_byte(head, (uint8_t)s2);
     __asm__ volatile("dmb" ::: "memory");
     tx_head = head;
     return 0;
@@ -207,6 +271,7 @@ static struct {
     volatile int stop_request;
     const ctrl_adapter *ctrl;   /* the chosen law (NULL until a 'ctrl' command is accepted) */
     ref_config ref;
+    ref_prepared ref_p;         /* ref as ref_sample_prepared takes it (at 'start') */
     const char *ref_name;
     long n_steps;
     long k;
@@ -258,26 +323,35 @@ static void end_run(fw_cause cause, long stop_step, uint32_t detail)
     run.state = RUN_ENDED;
 }
 
-static void push_row(long k, const lfjc_ref *r, const lfjc_meas *y, double u, const lfjc_real *diag, int ndiag)
+/* The row frame's payload. The law writes its diagnostics straight into it (lfjc_real is
+ * float: the single-precision generated code). */
+typedef union {
+    uint8_t b[ROW_BYTES];
+    struct {
+        uint32_t k;
+        float v[ROW_FLOATS];
+    } s;
+} row_frame;
+typedef char row_diag_is_float[(sizeof(lfjc_real) == sizeof(float)) ? 1 : -1];
+#define ROW_DIAG(row) ((lfjc_real *)&(row)->s.v[6])
+
+/* The row of sample k into the transmit ring: row->s.v[6..] holds the law's ndiag
+ * diagnostics if have_diag, else they are sent as NaN. */
+static void push_row(row_frame *row, long k, const lfjc_ref *r, const lfjc_meas *y, sup_real u, int have_diag,
+                     int ndiag)
 {
-    union {
-        uint8_t b[ROW_BYTES];
-        struct {
-            uint32_t k;
-            float v[ROW_FLOATS];
-        } s;
-    } row;
     int j;
-    row.s.k = (uint32_t)k;
-    row.s.v[0] = r->r;
-    row.s.v[1] = y->x_c;
-    row.s.v[2] = y->x_jc;
-    row.s.v[3] = y->v_c;
-    row.s.v[4] = y->v_jc;
-    row.s.v[5] = (float)u;   /* u is a clamped lfjc_real: exact in float */
-    for (j = 0; j < ndiag; j++)
-        row.s.v[6 + j] = diag != NULL ? diag[j] : NAN;
-    if (tx_frame(LINK_ROW, row.b, 4u + 4u * (uint32_t)(6 + ndiag)) == 0)
+    row->s.k = (uint32_t)k;
+    row->s.v[0] = r->r;
+    row->s.v[1] = y->x_c;
+    row->s.v[2] = y->x_jc;
+    row->s.v[3] = y->v_c;
+    row->s.v[4] = y->v_jc;
+    row->s.v[5] = (float)u;   /* u is a clamped lfjc_real: a float */
+    if (!have_diag)
+        for (j = 0; j < ndiag; j++)
+            row->s.v[6 + j] = NAN;
+    if (tx_frame(LINK_ROW, row->b, 4u + 4u * (uint32_t)(6 + ndiag)) == 0)
         run.end.steps++;
     else
         run.end.rows_dropped++;
@@ -328,13 +402,25 @@ static int ctrl_step(const lfjc_meas *y, const lfjc_ref *r, lfjc_real *u, lfjc_r
 #endif
 }
 
+/* Encoder counts to metres: (lfjc_real)((double)c * LFJC_ENCODER_M_PER_COUNT). The generated
+ * single-precision constant is a float, so for |c| <= 2^24 (385 m) the double product of
+ * two 24-bit values is exact and its one rounding to float is the float product's. */
+static lfjc_real counts_to_m(int32_t c)
+{
+    if (sizeof(lfjc_real) == sizeof(float) &&
+        (double)(float)LFJC_ENCODER_M_PER_COUNT == (double)LFJC_ENCODER_M_PER_COUNT && c >= -(1L << 24) &&
+        c <= (1L << 24))
+        return (lfjc_real)c * (lfjc_real)LFJC_ENCODER_M_PER_COUNT;
+    return (lfjc_real)((double)c * LFJC_ENCODER_M_PER_COUNT);
+}
+
 static void sample(uint32_t t_entry)
 {
     const long k = run.k;
     const int ndiag = run.ctrl->ndiag;
-    lfjc_real diag[NDIAG_MAX];
+    row_frame row;
     lfjc_real pos[2], vel[2] = {0, 0}, u_ctrl = 0;
-    double pos_m[2], u = 0.0;
+    sup_real u = 0;
     int32_t counts[2];
     int nan_tap = 0, rc;
     uint32_t detail, t0, t1;
@@ -361,12 +447,10 @@ static void sample(uint32_t t_entry)
         end_run(FW_DAQ_READ_ERROR, k, detail);
         return;
     }
-    pos_m[0] = (double)counts[0] * LFJC_ENCODER_M_PER_COUNT;
-    pos_m[1] = (double)counts[1] * LFJC_ENCODER_M_PER_COUNT;
+    pos[0] = counts_to_m(counts[0]);
+    pos[1] = counts_to_m(counts[1]);
     if (nan_tap)
-        pos_m[0] = NAN;   /* the emulation's test tap, as the host harness's sensor-nan */
-    pos[0] = (lfjc_real)pos_m[0];
-    pos[1] = (lfjc_real)pos_m[1];
+        pos[0] = (lfjc_real)NAN;   /* the emulation's test tap, as the host harness's sensor-nan */
     if (k == 0 && lfjc_vfilter_init(pos, run.z) != 0)
         cause = FW_FILTER_ERROR;
     else if (lfjc_vfilter_step(pos, run.z, vel) != 0)
@@ -385,15 +469,15 @@ static void sample(uint32_t t_entry)
     }
     if (cause == FW_RUNNING) {
         t0 = io_stamp();
-        rc = ctrl_step(&y, &r, &u_ctrl, diag);
+        rc = ctrl_step(&y, &r, &u_ctrl, ROW_DIAG(&row));
         t1 = io_stamp();
         if (t1 - t0 > run.end.worst_step)
             run.end.worst_step = t1 - t0;
-        cause = sup_check_command(&run.sup, rc, (double)u_ctrl, &u);
+        cause = sup_check_command(&run.sup, rc, (sup_real)u_ctrl, &u);
     }
     if (cause != FW_RUNNING) {
         if (cause != FW_SENSOR_NONFINITE && cause != FW_FILTER_ERROR)
-            push_row(k, &r, &y, 0.0, NULL, ndiag);
+            push_row(&row, k, &r, &y, 0, 0, ndiag);
         end_run(cause, k, LINK_DETAIL_NONE);
         return;
     }
@@ -403,12 +487,11 @@ static void sample(uint32_t t_entry)
         const uint32_t t_out = io_stamp();
         io_write_code(code, 0);
         out_code = code;
-        run.end.last_code = code;
-        run.end.last_voltage = (float)io_code_to_volts(code);
+        run.end.last_code = code;   /* (last_voltage: end_run's 0 V, the only one sent) */
         if (t_out - t_entry > run.end.worst_output)
             run.end.worst_output = t_out - t_entry;
     }
-    push_row(k, &r, &y, u, diag, ndiag);
+    push_row(&row, k, &r, &y, u, 1, ndiag);
     if (run.end.rows_dropped != 0) {
         end_run(FW_LOG_ERROR, k, LINK_DETAIL_ROWS_LOST);
         return;
@@ -418,7 +501,7 @@ static void sample(uint32_t t_entry)
         end_run(FW_COMPLETED, -1, LINK_DETAIL_NONE);
         return;
     }
-    run.r_next = ref_sample(&run.ref, run.k);
+    run.r_next = ref_sample_prepared(&run.ref_p, run.k);
 }
 
 void tim3_irq(void)
@@ -630,7 +713,10 @@ static void command(char *line)
             run.quiet = 0;
             run.last_rx_step = -1;      /* the start command came before sample 0 */
             sup_init(&run.sup, LFJC_T_S);
-            run.r_next = ref_sample(&run.ref, 0);
+            /* the clamp at what the output stage reproduces: the logged command is the applied one */
+            sup_limit_voltage(&run.sup, IO_VOLTAGE_LIMIT);
+            ref_prepare(&run.ref, &run.ref_p);
+            run.r_next = ref_sample_prepared(&run.ref_p, 0);
             tx_text(LINK_OK, "start");
             io_amp_enable(1);
             /* Masked: the interrupt must not see ARMED before the cart link is open. */
@@ -724,6 +810,7 @@ void fw_fault_c(const uint32_t *frame)
 int main(void)
 {
     uint32_t brr;
+    int over8;
     reset_flags = io_reset_flags();
     cpu_hz = io_init();
     out_code = IO_ZERO_CODE;
@@ -738,10 +825,12 @@ int main(void)
     run.ref.offset_m = LFJC_REF_OFFSET;
     run.ref.T_s = LFJC_T_S;
 
-    /* Host link: 8N1, oversampling 16, BRR = f_APB1 / baud rounded. */
-    brr = (io_apb1_hz() + LFJC_LINK_BAUD / 2u) / LFJC_LINK_BAUD;
+    /* Host link: 8N1; oversampling 16, or 8 where 16 cannot reach the baud rate (APB1 on the
+     * 16 MHz HSI after a clock failure: the board still answers and reports it). */
+    brr = usart_brr(io_apb1_hz(), LFJC_LINK_BAUD, &over8);
     USART_BRR(USART2_BASE) = brr;
-    USART_CR1(USART2_BASE) = USART_CR1_UE | USART_CR1_TE | USART_CR1_RE | USART_CR1_RXNEIE;
+    USART_CR1(USART2_BASE) = USART_CR1_UE | USART_CR1_TE | USART_CR1_RE | USART_CR1_RXNEIE |
+                             (over8 ? USART_CR1_OVER8 : 0u);
     NVIC_IPR8(IRQ_USART2) = (uint8_t)(PRIO_USART2 << 4);
     NVIC_ISER(IRQ_USART2 / 32) = 1u << (IRQ_USART2 % 32);
 

@@ -32,6 +32,10 @@ int32_t io_volts_to_code(double volts);
 double io_code_to_volts(int32_t code);
 extern const int32_t IO_ZERO_CODE;
 extern const double IO_VOLTS_PER_CODE;
+/* The largest |command| the output reproduces (board: the top code's voltage, within the
+ * stage's reach of lfjc_board.h; emulation: 10 V). The supervisor clamps there, so a row's
+ * command is the one applied. */
+extern const double IO_VOLTAGE_LIMIT;
 
 /* A run: zero the encoders (the cart must be at rest at the centre) and open the output;
  * 0 ready, 1 not yet (the emulation waits for the cart's first frame), < 0 error. */

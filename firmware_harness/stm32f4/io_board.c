@@ -51,6 +51,8 @@ const double IO_VOLTS_PER_CODE = 20.0 / 4096.0;
 #else
 #define IO_VOLTS_PER_CODE_LIT (20.0 / 4096.0)
 #endif
+/* a float, so that the board's float supervisor clamps where the double one would */
+const double IO_VOLTAGE_LIMIT = (float)(IO_TOP_CODE * IO_VOLTS_PER_CODE_LIT);
 static uint32_t core_hz;
 #ifdef LFJC_OUTPUT_PWM
 static int pwm_negative; /* the direction pin's state */

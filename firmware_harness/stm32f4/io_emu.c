@@ -21,6 +21,7 @@
 
 const int32_t IO_ZERO_CODE = 2048;
 const double IO_VOLTS_PER_CODE = 20.0 / 4096.0;
+const double IO_VOLTAGE_LIMIT = 10.0;   /* the virtual cart takes the volts of io_volts_to_code's range */
 
 static uint32_t t_write, worst_wait;   /* output frame sent; longest wait for the answer */
 

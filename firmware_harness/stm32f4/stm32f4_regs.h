@@ -171,6 +171,7 @@
 #define USART_CR1_TE     (1u << 3)
 #define USART_CR1_RXNEIE (1u << 5)
 #define USART_CR1_UE     (1u << 13)
+#define USART_CR1_OVER8  (1u << 15)
 
 /* ---- DAC (12-bit, two channels on PA4 and PA5) ---------------------------------------- */
 #define DAC_BASE     0x40007400u

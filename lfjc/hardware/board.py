@@ -930,7 +930,7 @@ def report(duration: float = 10.0, build_dir: Path | None = None) -> str:
     itaes = []
     lines.append("")
     lines.append("run (agdi, emulation)   interrupts  missed  worst: ISR  entry->output  agdi_step  "
-                 "cart wait   [instructions]")
+                 "cart wait   [instructions]  stack used")
     for ref, freq in (("square", 0.2), ("sine", 0.2)):
         with Emulation(build / f"{EMU_IMAGE}.elf", build_dir=build) as emu:
             res = run_serial(emu.port, "agdi", ref, freq, 0.02, n, timeout=30)
@@ -938,7 +938,7 @@ def report(duration: float = 10.0, build_dir: Path | None = None) -> str:
         lines.append(f"{ref:<6} {n:6d} samples     {e['interrupts']:6d}  {e['missed']:6d}  "
                      f"{stamps_to(h, e['worst_isr']):10d}  {stamps_to(h, e['worst_output']):13d}  "
                      f"{stamps_to(h, e['worst_step']):9d}  "
-                     f"{stamps_to(h, e['worst_wait']):9d}   exit {CAUSES[e['cause']][0]}")
+                     f"{stamps_to(h, e['worst_wait']):9d}   {e['stack_used']:6d} B     exit {CAUSES[e['cause']][0]}")
         with tempfile.TemporaryDirectory() as d:
             write_run(res, Path(d) / "b.csv", "agdi", ref, freq, 0.02, duration, "", "", diag_names("agdi"))
             subprocess.run([str(host / "lfjc_fw"), "--daq", "sim", "--fast", "--controller", "agdi", "--reference",
