@@ -31,7 +31,8 @@ if _why:  # in CI (CI=true) a skip fails the run
     pytest.skip(_why, allow_module_level=True)
 
 ZERO = 2048
-IMAGES = ("lfjc_stm32f4", "lfjc_stm32f4_pwm", "lfjc_stm32f4_gains", "lfjc_stm32f4_emu", "lfjc_stm32f4_emu_gains")
+IMAGES = ("lfjc_stm32f4", "lfjc_stm32f4_pwm", "lfjc_stm32f4_gains", "lfjc_stm32f4_emu", "lfjc_stm32f4_emu_gains",
+          "lfjc_stm32f4_emu_nobrake", "lfjc_stm32f4_emu_rms")
 
 
 @pytest.fixture(scope="module")
@@ -164,28 +165,64 @@ def test_a_killed_host_ends_the_run_at_the_zero_volt_code_within_the_host_timeou
     assert _last_write(record) == (ZERO, board.CART_OUT_FINAL)
 
 
+# The supervisor's stops, one table for the board (emulation) and the host harness (lfjc_fw
+# --daq sim against generated_c/single, with a --rig profile of the image's rig checks and a
+# --scenario carrying the same disturbance): cause, exit code, image, the image's [rig]
+# values, the virtual cart's disturbance (volts on top of the command from a sample on; a
+# cart force enters as force / force_per_volt volts), law, reference amplitude, samples.
+_SHARED_STOPS = [
+    # a 0.25 m step drives LQR at +10 V towards the 0.3 m limit: the braking zone (rig
+    # defaults) stops it far inside the limit
+    ("braking_zone", 22, board.EMU_IMAGE, (1, 1.5, 6.0, 10.0), None, "lqr", 0.25, 3000),
+    # braking zone and RMS limit off: 40 N on the cart from 0.2 s, more than 10 V holds, pushes
+    # it past the position limit
+    ("position_limit", 10, "lfjc_stm32f4_emu_nobrake", (0, 1.5, 0.0, 10.0), ("cart_force", 40.0), "lqr", 0.02,
+     3000),
+    # the RMS limit over a 0.5 s window: an 8 V offset from 0.2 s, which the law holds with
+    # -8 V, heats the motor past 6 V RMS
+    ("voltage_rms", 23, "lfjc_stm32f4_emu_rms", (1, 1.5, 6.0, 0.5), ("voltage", 8.0), "lqr", 0.02, 3000),
+]
+
+
 @pytest.mark.arm
 @pytest.mark.slow
-def test_the_braking_zone_stops_the_run_where_the_host_harness_with_the_rig_defaults_does(build, host_single,
-                                                                                          tmp_path):
-    """The board's supervisor has the rig checks on (braking zone, RMS limit: the shipped
-    [rig] defaults). A 0.25 m step drives LQR at +10 V towards the 0.3 m limit; the braking
-    zone stops it, at 0 V, where the host harness run with a --rig profile of the same
-    values stops (same plant, same law in single precision)."""
-    with _emulation(build) as emu:
-        res = board.run_serial(emu.port, "lqr", "square", 0.2, 0.25, 3000)
+@pytest.mark.parametrize("cause,code,image,rig,dist,law,amp,n", _SHARED_STOPS, ids=[r[0] for r in _SHARED_STOPS])
+def test_each_rig_check_stops_the_board_where_it_stops_the_host_harness(build, host_single, tmp_path, cause, code,
+                                                                       image, rig, dist, law, amp, n):
+    from lfjc.core.config import load_config
+    from lfjc.hardware.harness import scenario_file_text
+    from lfjc.sim.scenario import load_scenario
+    cfg = load_config()
+    at = 200
+    kw = {}
+    if dist is not None:
+        kind, value = dist
+        kw = {"offset_at": at, "offset_v": value / cfg.plant.force_per_volt if kind == "cart_force" else value}
+    with _emulation(build, image=image, **kw) as emu:
+        res = board.run_serial(emu.port, law, "square", 0.2, amp, n)
         record = emu.stop()
-    e = res.end
-    assert board.CAUSES[e["cause"]][0] == "braking_zone" and e["exit_code"] == 22
+    h, e = res.hello, res.end
+    brake, margin, rms, window = rig
+    assert (h.braking_margin, h.rms_limit_v, h.rms_window_s) == ((margin if brake else 0.0), rms, window)
+    assert board.CAUSES[e["cause"]][0] == cause and e["exit_code"] == code
     assert e["last_code"] == ZERO and _last_write(record) == (ZERO, board.CART_OUT_FINAL)
-    assert max(abs(vals[1]) for _, vals in res.rows) < 0.2          # far inside the 0.3 m limit
-    rig = tmp_path / "rig.txt"
-    rig.write_text("braking_zone=1\nbraking_margin=1.5\nrms_limit=6.0\nrms_window=10.0\n")
-    p = subprocess.run([str(host_single), "--daq", "sim", "--fast", "--controller", "lqr", "--reference", "square",
-                        "--frequency", "0.2", "--amplitude", "0.25", "--duration", "3", "--rig", str(rig),
-                        "--log", str(tmp_path / "h.csv")], capture_output=True, text=True)
+    if cause == "braking_zone":
+        assert max(abs(vals[1]) for _, vals in res.rows) < 0.2          # far inside the 0.3 m limit
+    profile = tmp_path / "rig.txt"
+    profile.write_text(f"braking_zone={brake}\nbraking_margin={margin}\nrms_limit={rms}\nrms_window={window}\n")
+    args = []
+    if dist is not None:
+        toml = tmp_path / "d.toml"
+        toml.write_text(f'[scenario]\nname = "d"\ndescription = "{cause}"\n\n[[disturbance]]\nkind = "{kind}"\n'
+                        f'shape = "step"\namplitude = {value!r}\ntime = {at / 1000!r}\n')
+        flat = tmp_path / "d.scn"
+        flat.write_text(scenario_file_text(load_scenario(toml), cfg))
+        args = ["--scenario", str(flat)]
+    p = subprocess.run([str(host_single), "--daq", "sim", "--fast", "--controller", law, "--reference", "square",
+                        "--frequency", "0.2", "--amplitude", repr(amp), "--duration", repr(n / 1000), "--rig",
+                        str(profile), *args, "--log", str(tmp_path / "h.csv")], capture_output=True, text=True)
     side = json.loads((tmp_path / "h.csv.json").read_text())
-    assert p.returncode == 22 and side["exit_reason"] == "braking_zone"
+    assert (p.returncode, side["exit_reason"]) == (code, cause), p.stderr
     assert abs(e["stop_step"] - side["stop_step"]) <= 2, (e["stop_step"], side["stop_step"])
 
 

@@ -6,6 +6,8 @@
 #   lfjc_stm32f4_gains.elf / .bin  board, DAC, runtime gains (lfjc_<ctrl>_step_p, 'gain' command)
 #   lfjc_stm32f4_emu.elf           QEMU: encoders and output as frames to the virtual cart
 #   lfjc_stm32f4_emu_gains.elf     QEMU, runtime gains
+#   lfjc_stm32f4_emu_nobrake.elf   QEMU, braking zone and RMS limit off (tests: the position limit)
+#   lfjc_stm32f4_emu_rms.elf       QEMU, RMS limit over a 0.5 s window (tests: the RMS limit)
 #
 #   make -C firmware_harness/stm32f4 [BUILD=dir] [GEN=generated_c/single] [IMAGES=...]
 #   make -C firmware_harness/stm32f4 size
@@ -39,17 +41,22 @@ LDFLAGS := $(ARCH) -nostartfiles -T $(HERE)/stm32f4.ld -Wl,--gc-sections
 LDLIBS  := -lm -lc -lgcc
 INC     := -I$(HERE) -I$(SRC) -I$(GEN)
 
-IMAGES ?= lfjc_stm32f4 lfjc_stm32f4_pwm lfjc_stm32f4_gains lfjc_stm32f4_emu lfjc_stm32f4_emu_gains
+IMAGES ?= lfjc_stm32f4 lfjc_stm32f4_pwm lfjc_stm32f4_gains lfjc_stm32f4_emu lfjc_stm32f4_emu_gains \
+          lfjc_stm32f4_emu_nobrake lfjc_stm32f4_emu_rms
 defs_lfjc_stm32f4       :=
 defs_lfjc_stm32f4_pwm   := -DLFJC_OUTPUT_PWM
 defs_lfjc_stm32f4_gains := -DLFJC_RUNTIME_GAINS
 defs_lfjc_stm32f4_emu   := -DLFJC_IO_EMU -DLFJC_TEST_COMMANDS
 defs_lfjc_stm32f4_emu_gains := -DLFJC_IO_EMU -DLFJC_TEST_COMMANDS -DLFJC_RUNTIME_GAINS
+defs_lfjc_stm32f4_emu_nobrake := -DLFJC_IO_EMU -DLFJC_TEST_COMMANDS -DLFJC_SUP_BRAKING_ZONE=0 -DLFJC_SUP_RMS_LIMIT_V=0.0f
+defs_lfjc_stm32f4_emu_rms := -DLFJC_IO_EMU -DLFJC_TEST_COMMANDS -DLFJC_SUP_RMS_WINDOW_S=0.5f
 io_lfjc_stm32f4         := io_board
 io_lfjc_stm32f4_pwm     := io_board
 io_lfjc_stm32f4_gains   := io_board
 io_lfjc_stm32f4_emu     := io_emu
 io_lfjc_stm32f4_emu_gains := io_emu
+io_lfjc_stm32f4_emu_nobrake := io_emu
+io_lfjc_stm32f4_emu_rms := io_emu
 
 BUILD_KEY := $(GEN) | $(GEN_CASADI) | $(GEN_WRAPPERS) | $(GEN_SINGLE_EXTRA) | $(ARCH) $(OPT) $(HAND_FLAGS) $(BOARD_DEFS)
 STAMP := $(BUILD)/build-key.txt

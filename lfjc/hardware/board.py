@@ -750,14 +750,17 @@ def encoder_m_per_count(generated_dir: Path | None = None) -> float:
 
 
 def serve_cart(path: str, record: Path, generated_dir: Path | None = None, build_dir: Path | None = None,
-               mute_at: int = -1, nan_at: int = -1, ready=None, estop_at: int = -1) -> None:
+               mute_at: int = -1, nan_at: int = -1, ready=None, estop_at: int = -1, offset_at: int = -1,
+               offset_v: float = 0.0) -> None:
     """The virtual cart on the emulation's cart link (QEMU's USART3 pipe chardev ``path``).
 
     Each output frame of sample k (a DAC code) is held for one period: the plant steps once
     under it and the encoder counts of sample k+1 go back, ``floor(x / K_enc + 0.5)`` as in
     the host harness's virtual cart. From sample ``mute_at`` on the cart stops answering;
     the counts of sample ``nan_at`` carry the NaN test flag, those from sample ``estop_at`` on
-    the E-stop input open. On EOF the frames received are
+    the E-stop input open; from sample ``offset_at`` on the plant gets ``offset_v`` volts on
+    top of the command (a matched disturbance, as a scenario's ``voltage`` or, divided by
+    the force per volt, ``cart_force``). On EOF the frames received are
     written to ``record`` (JSON)."""
     plant = Plant(generated_dir, build_dir)
     k_enc = encoder_m_per_count(generated_dir)
@@ -815,7 +818,7 @@ def serve_cart(path: str, record: Path, generated_dir: Path | None = None, build
                 elif running:
                     if mute_at >= 0 and k >= mute_at:
                         continue
-                    plant.step((code - zero) * lsb)
+                    plant.step((code - zero) * lsb + (offset_v if 0 <= offset_at <= k else 0.0))
                     k += 1
                     send(counts_frame(k))
     finally:
@@ -833,7 +836,8 @@ class Emulation:
     cart received."""
 
     def __init__(self, elf: Path, generated_dir: Path | None = None, build_dir: Path | None = None,
-                 mute_at: int = -1, nan_at: int = -1, icount_shift: int = ICOUNT_SHIFT, estop_at: int = -1):
+                 mute_at: int = -1, nan_at: int = -1, icount_shift: int = ICOUNT_SHIFT, estop_at: int = -1,
+                 offset_at: int = -1, offset_v: float = 0.0):
         qemu = shutil.which("qemu-system-arm")
         if qemu is None:
             raise BoardError("the emulation needs qemu-system-arm: install qemu-system-arm (Debian package)")
@@ -855,7 +859,8 @@ class Emulation:
             self.cart = subprocess.Popen(
                 [sys.executable, "-m", "lfjc.hardware.board", "cart", str(d / "cart"), str(self.record),
                  "--generated", str(Path(generated_dir or GENERATED_DIR)), "--build", str(Path(build_dir or BUILD_DIR)),
-                 "--mute-at", str(mute_at), "--nan-at", str(nan_at), "--estop-at", str(estop_at)],
+                 "--mute-at", str(mute_at), "--nan-at", str(nan_at), "--estop-at", str(estop_at),
+                 "--offset-at", str(offset_at), "--offset-v", repr(float(offset_v))],
                 stdin=subprocess.DEVNULL, stdout=subprocess.PIPE)
             # The FIFO's capacity must be set before the image writes to it.
             ready, _, _ = select.select([self.cart.stdout], [], [], 60.0)
@@ -964,6 +969,8 @@ def main(argv=None) -> int:
     c.add_argument("--mute-at", type=int, default=-1)
     c.add_argument("--nan-at", type=int, default=-1)
     c.add_argument("--estop-at", type=int, default=-1)
+    c.add_argument("--offset-at", type=int, default=-1)
+    c.add_argument("--offset-v", type=float, default=0.0)
     r = sub.add_parser("report", help="image sizes and the emulated run's timing (README numbers)")
     r.add_argument("--duration", type=float, default=10.0)
     a = ap.parse_args(argv)
@@ -977,7 +984,8 @@ def main(argv=None) -> int:
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
     try:
         serve_cart(a.path, Path(a.record), a.generated and Path(a.generated), a.build and Path(a.build),
-                   a.mute_at, a.nan_at, ready=lambda: print("ready", flush=True), estop_at=a.estop_at)
+                   a.mute_at, a.nan_at, ready=lambda: print("ready", flush=True), estop_at=a.estop_at,
+                   offset_at=a.offset_at, offset_v=a.offset_v)
     except (BoardError, OSError) as exc:
         print(f"lfjc.hardware.board cart: {exc}", file=sys.stderr)
         return 1
