@@ -6,6 +6,7 @@ compiled with the host's gcc, the latter against a fake register block."""
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -17,6 +18,7 @@ import pytest
 from lfjc.hardware import board
 
 FW = board.FW_DIR
+ROOT = FW.parent.parent
 ZERO = 2048
 
 
@@ -430,6 +432,33 @@ def test_the_host_link_baud_is_valid_on_the_pll_and_on_the_fallback_clock(tmp_pa
                    (0x12, 1, 0.0),          # 20 MHz: USARTDIV 1.25 by 8, BRR[3] clear
                    (0, 0, -1.0),            # 12 MHz: fewer than 8 clocks a bit, no setting
                    (0, 0, -1.0)]
+
+
+@_need_gcc
+@pytest.mark.slow
+def test_a_stop_sent_into_a_flood_during_the_control_interrupt_is_obeyed_every_time(tmp_path):
+    """The receive path fw.c runs (rx_ring.h, link_parse.c) under a cycle model of the
+    interrupts (tests/data/rx_interleave.c): 1,000 tries of a "stop" line whose bytes arrive
+    at 2 Mbaud inside a flood of other commands, during the control interrupt. With the
+    receive interrupt above the control interrupt, as fw.c sets them, every stop is parsed
+    and nothing overruns, with the interrupt at its measured worst (2,421 instructions, two
+    cycles each) and at three times that; below it, as the image was before, stops are lost."""
+    src = (FW / "fw.c").read_text()
+    prio = {name: int(v) for name, v in re.findall(r"#define PRIO_(USART2|TIM3) (\d+)u", src)}
+    assert prio["USART2"] < prio["TIM3"], prio         # a lower number preempts
+    exe = tmp_path / "rxi"
+    subprocess.run(["gcc", "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", f"-I{FW}",
+                    str(ROOT / "tests" / "data" / "rx_interleave.c"), str(FW / "link_parse.c"), "-o", str(exe)],
+                   check=True)
+
+    def run(order, cycles):
+        out = subprocess.run([str(exe), order, str(cycles), "1000"], capture_output=True, text=True, check=True)
+        return dict(zip(*[iter(out.stdout.split())] * 2))
+
+    for cycles in (2 * 2421, 3 * 2 * 2421):
+        assert run("above", cycles) == {"tries": "1000", "obeyed": "1000", "overruns": "0", "dropped": "0"}
+    below = run("below", 2 * 2421)
+    assert int(below["obeyed"]) < 1000 and int(below["overruns"]) > 0, below
 
 
 def test_the_frames_are_one_definition_the_c_compiler_lays_out_as_the_host_reads(tmp_path):

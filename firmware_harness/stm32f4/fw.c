@@ -41,6 +41,7 @@
 #include "link.h"
 #include "link_parse.h"
 #include "refsig.h"
+#include "rx_ring.h"
 #include "stm32f4_regs.h"
 #include "supervisor.h"
 #include "usart_brr.h"
@@ -245,21 +246,15 @@ static void tx_drain(void)
 }
 
 /* ---- receive ring (command bytes), filled by the USART2 interrupt --------------------- */
-#define RX_SIZE 512u
-static uint8_t rx_ring[RX_SIZE];
-static volatile uint32_t rx_head, rx_tail;
+static rx_ring rx;
 static volatile uint32_t rx_bytes;      /* every byte received (the host's liveness) */
 
 void usart2_irq(void)
 {
     while (USART_SR(USART2_BASE) & (USART_SR_RXNE | USART_SR_ORE)) {
-        uint8_t b = (uint8_t)USART_DR(USART2_BASE);   /* also clears ORE */
-        uint32_t next = (rx_head + 1u) & (RX_SIZE - 1u);
+        const uint8_t b = (uint8_t)USART_DR(USART2_BASE);   /* also clears ORE */
         rx_bytes++;
-        if (next != rx_tail) {
-            rx_ring[rx_head] = b;
-            rx_head = next;
-        }
+        rx_ring_put(&rx, b);
     }
 }
 
@@ -744,15 +739,11 @@ static void command(char *line)
 static void commands(void)
 {
     static link_line in;
-    while (rx_tail != rx_head) {
-        char c;
-        /* the byte is read after the index that published it: no reordering by the compiler
-         * (one core: the interrupt's stores are seen in program order) */
-        __asm__ volatile("" ::: "memory");
-        c = (char)rx_ring[rx_tail];
-        int r;
-        rx_tail = (rx_tail + 1u) & (RX_SIZE - 1u);
-        r = link_line_feed(&in, c);
+    uint8_t c;
+    /* the byte is read after the index that published it (rx_ring.h; one core: the
+     * interrupt's stores are seen in program order) */
+    while (rx_ring_get(&rx, &c)) {
+        const int r = link_line_feed(&in, (char)c);
         if (r == LINK_LINE_TOO_LONG)
             tx_text(LINK_ERR, "line too long");
         else if (r == LINK_LINE_DONE)
@@ -869,7 +860,7 @@ int main(void)
         /* PRIMASK, not BASEPRI: an interrupt that arrives between the test and the wfi
          * still wakes it (then runs once PRIMASK is cleared). */
         __asm__ volatile("cpsid i" ::: "memory");
-        if (io_can_sleep() && tx_tail == tx_head && rx_tail == rx_head && run.state != RUN_ENDED &&
+        if (io_can_sleep() && tx_tail == tx_head && rx_ring_empty(&rx) && run.state != RUN_ENDED &&
             run.state != RUN_ARMED)
             __asm__ volatile("wfi");
         __asm__ volatile("cpsie i" ::: "memory");
