@@ -223,6 +223,7 @@ def test_each_rig_check_stops_the_board_where_it_stops_the_host_harness(build, h
                         str(profile), *args, "--log", str(tmp_path / "h.csv")], capture_output=True, text=True)
     side = json.loads((tmp_path / "h.csv.json").read_text())
     assert (p.returncode, side["exit_reason"]) == (code, cause), p.stderr
+    print(f"{cause}: board stop_step {e['stop_step']}, host harness {side['stop_step']}")
     assert abs(e["stop_step"] - side["stop_step"]) <= 2, (e["stop_step"], side["stop_step"])
 
 
