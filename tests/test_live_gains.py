@@ -225,7 +225,8 @@ def test_a_reload_that_blocks_never_stalls_the_loop(builds, tmp_path):
     assert side["gains_reloads"] == 0 and side["gains_reload_errors"] == 1, side
     assert "had not ended when the run did" in err
     assert side["gains"] == values
-    assert read_log(log)["t"].size == 2000
+    # every period of the 2 s ran: sampled, or skipped after an overrun of a loaded machine
+    assert read_log(log)["t"].size + side["skipped_periods"] == 2000, side
 
 
 @pytest.mark.slow

@@ -13,7 +13,7 @@
 #include "daq.h"
 #include "fatal.h"
 #include "daq_sim.h"
-#include "gains.h"
+#include "gains_reload.h"
 #include "lfjc_api.h"
 #include "loop.h"
 #include "rt.h"
