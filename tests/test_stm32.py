@@ -74,28 +74,30 @@ def test_images_fit_the_board_and_start_in_flash(build):
 
 
 @pytest.mark.slow
-def test_ten_seconds_at_1khz_zero_missed_and_host_harness_itae(build, host_single, tmp_path, capsys):
+def test_one_reference_period_at_1khz_zero_missed_and_host_harness_itae(build, host_single, tmp_path, capsys):
+    """5 s (one period of the 0.2 Hz square) in the emulation; `python -m lfjc.hardware.board
+    report` runs 10 s of each reference for the README's figures."""
     log = tmp_path / "board.csv"
     with _emulation(build) as emu:
         rc = main(["run", "--daq", "serial", "--port", emu.port, "--controller", "agdi", "--reference", "square",
-                   "--duration", "10", "--log", str(log)])
+                   "--duration", "5", "--log", str(log)])
         record = emu.stop()
     err = capsys.readouterr().err
     assert rc == 0, err
     line = [ln for ln in err.splitlines() if ln.startswith("lfjc: board")][-1]
-    assert "timer interrupts 10000, missed 0" in line, line
+    assert "timer interrupts 5000, missed 0" in line, line
     side = json.loads((tmp_path / "board.csv.json").read_text())
-    assert (side["exit_reason"], side["steps"], side["overruns"], side["last_voltage"]) == ("completed", 10000, 0, 0.0)
+    assert (side["exit_reason"], side["steps"], side["overruns"], side["last_voltage"]) == ("completed", 5000, 0, 0.0)
     # the painted stack's high-water mark: used, and inside the 16 KB the linker reserves
     assert side["stack_size_bytes"] == 16384 and 256 < side["stack_used_bytes"] < side["stack_size_bytes"], side
     assert side["board_reset_causes"] == []   # QEMU models no RCC: no reset flags to report
     assert _last_write(record) == (ZERO, board.CART_OUT_FINAL)
-    # every sample's output reached the cart: the open frame, 10000 codes, the final 0 V
-    assert len(record["writes"]) == 10002
+    # every sample's output reached the cart: the open frame, 5000 codes, the final 0 V
+    assert len(record["writes"]) == 5002
 
     ref = tmp_path / "host.csv"
     subprocess.run([str(host_single), "--daq", "sim", "--fast", "--controller", "agdi", "--reference", "square",
-                    "--duration", "10", "--log", str(ref)], check=True, capture_output=True)
+                    "--duration", "5", "--log", str(ref)], check=True, capture_output=True)
     a, b = read_log(ref), read_log(log)
     from lfjc.core.log_schema import HARNESS_TIMING
     # same columns, but for the host's per-sample timing (the board reports only its worst case)
