@@ -59,20 +59,14 @@ class ControllerLaw:
         return init, step
 
 
-CONTROLLERS = ("lqr", "gdi", "agdi", "lqi")
+from lfjc.derive.cards import CARDS, card  # noqa: E402  (the cards build ControllerLaw)
+
+# Every law, in the cards' order (lfjc.derive.cards: the only list).
+CONTROLLERS = tuple(c.name for c in CARDS)
 # How tables and figures name each controller.
-LABELS = {"lqr": "LQR", "gdi": "GDI", "agdi": "AGDI", "lqi": "LQI"}
+LABELS = {c.name: c.label for c in CARDS}
 
 
 def build_controller(name: str, cfg) -> ControllerLaw:
-    """Build the named controller (``lqr``, ``gdi`` or ``agdi``) from a validated config."""
-    if name == "lqr":
-        from lfjc.derive.lqr import build_lqr
-        return build_lqr(cfg)
-    if name == "lqi":
-        from lfjc.derive.lqi import build_lqi
-        return build_lqi(cfg)
-    if name in ("gdi", "agdi"):
-        from lfjc.derive.agdi import build_two_loop
-        return build_two_loop(cfg, adaptive=(name == "agdi"))
-    raise ValueError(f"unknown controller {name!r}; expected one of {', '.join(CONTROLLERS)}")
+    """Build the named controller (one of :data:`CONTROLLERS`) from a validated config."""
+    return card(name).build(cfg)

@@ -25,6 +25,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from lfjc.core.atomic import atomic_path
+from lfjc.derive.cards import CARDS
 
 DEFAULT_DPI = 150
 FORMATS = ("png", "pdf", "svg")
@@ -46,11 +47,8 @@ STYLE_RC = {
 SATURATION_LABEL = "$|u|$ at the voltage limit"
 
 # colour, line style, marker per controller (markers every ~1/12 of the trace)
-STYLES = {"lqr": dict(color="tab:blue", ls="-", marker="o"),
-          "gdi": dict(color="tab:orange", ls="--", marker="s"),
-          "agdi": dict(color="tab:green", ls="-.", marker="^"),
-          "lqi": dict(color="tab:purple", ls=":", marker="D")}
-LABELS = {"lqr": "LQR", "gdi": "GDI", "agdi": "AGDI", "lqi": "LQI"}
+STYLES = {c.name: dict(c.style) for c in CARDS}   # lfjc.derive.cards
+LABELS = {c.name: c.label for c in CARDS}
 MICRO = "\u00b5m"
 
 

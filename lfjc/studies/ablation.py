@@ -51,6 +51,7 @@ import numpy as np
 
 from lfjc.core.atomic import atomic_path, write_text_atomic
 from lfjc.core.config import ConfigError, read_toml
+from lfjc.derive import LABELS
 from lfjc.sim.metrics import ITAE_UNITS, itae
 from lfjc.sim.scenario import SCENARIO_DIR, Disturbance, Scenario, load_scenario
 
@@ -67,7 +68,7 @@ RETURN_WINDOW = 2.0       # s: C_hat must be back within this after the pulse en
 ALIVE_RISE = 10.0         # C_hat must rise at least this factor under the pulse
 ACTIVE_OVERLAY = "agdi_active.toml"
 VARIANT_LABELS = {
-    "lqr": "LQR", "lqi": "LQI", "gdi": "GDI", "gdi_int": "GDI + integral",
+    "lqr": LABELS["lqr"], "lqi": LABELS["lqi"], "gdi": LABELS["gdi"], "gdi_int": f"{LABELS['gdi']} + integral",
     "smc_fixed": "fixed-gain SM", "agdi_paper": "AGDI (paper law)", "agdi_plestan": "AGDI (Plestan law)",
     "agdi_active_paper": "AGDI active (paper law)", "agdi_active_plestan": "AGDI active (Plestan law)",
 }

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from lfjc.derive.cards import PAPER_LAWS, TWO_LOOP_LAWS
 from lfjc.core.atomic import write_text_atomic
 from lfjc.derive import LABELS
 from lfjc.sim.metrics import ITAE_UNITS, compute_metrics, itae
@@ -86,7 +87,7 @@ def run_compare(cfg, out_dir, duration: float | None = None, sensor: str = "idea
     T = cfg.reference.duration if duration is None else float(duration)
 
     loops, runs, sim = {}, {}, {s: {} for s in SCENARIOS}
-    for name in ("lqr", "gdi", "agdi"):
+    for name in PAPER_LAWS:
         law = build_controller(name, cfg)
         loops[name] = ClosedLoop(cfg, law, sensor)
         for sc in SCENARIOS:
@@ -105,9 +106,9 @@ def run_compare(cfg, out_dir, duration: float | None = None, sensor: str = "idea
     # The other deviation function, reported beside the configured one (formulation note 1.7).
     other = "quadratic" if cfg.two_loop.deviation == "linear" else "linear"
     cfg_o = cfg.replace("two_loop", deviation=other)
-    deviation = {cfg.two_loop.deviation: {sc: {LABELS[n]: sim[sc][LABELS[n]] for n in ("gdi", "agdi")}
+    deviation = {cfg.two_loop.deviation: {sc: {LABELS[n]: sim[sc][LABELS[n]] for n in TWO_LOOP_LAWS}
                                           for sc in SCENARIOS}, other: {sc: {} for sc in SCENARIOS}}
-    for name in ("gdi", "agdi"):
+    for name in TWO_LOOP_LAWS:
         cl = ClosedLoop(cfg_o, build_controller(name, cfg_o), sensor)
         for sc in SCENARIOS:
             m = _metrics(cl.run(sc, T), sc == "square")
@@ -123,7 +124,7 @@ def run_compare(cfg, out_dir, duration: float | None = None, sensor: str = "idea
                 m = _metrics(loops["lqr"].run(sc, T, p=lqr_gain(cfg, r_scale).ravel()), False)
                 pts.append([m["rms_u"], m["itae_xc"], m["itae_xjc"]])
             tradeoff[sc]["LQR"] = pts
-            for name in ("gdi", "agdi"):
+            for name in TWO_LOOP_LAWS:
                 pts = []
                 for s in BANDWIDTH_SCALES:
                     p = scale_bandwidth(loops[name].law, s)
@@ -331,7 +332,7 @@ def _draw_time_figures(runs, out, sensor, fmt, voltage_limit) -> None:
                                fit_ylim, legend_outside, length_scale, mark_saturation, new_figure,
                                saturation_handle, saturation_intervals, save_figure, style, zoom_inset)
 
-    names = ("lqr", "gdi", "agdi")
+    names = PAPER_LAWS
     sat = {key: saturation_intervals(r.t, r.u, voltage_limit) for key, r in runs.items()}
     for sc, fname in (("square", f"fig4_square.{fmt}"), ("sine", f"fig5_sine.{fmt}")):
         fig, axes = new_figure((15, 7.0), (PAPER_WIDTH[2], 4.4), 2, 3, sharex=True)
@@ -431,7 +432,7 @@ def _draw_tradeoff_figure(tradeoff, out, T, sensor, fmt) -> None:
     for i, sc in enumerate(SCENARIOS):
         for j, (col, lab) in enumerate(((1, "$x_c$"), (2, "$x_{jc}$"))):
             ax = axes[i, j]
-            for name in ("lqr", "gdi", "agdi"):
+            for name in PAPER_LAWS:
                 pts = np.array(tradeoff[sc].get(LABELS[name], []), float)
                 if not pts.size:
                     continue

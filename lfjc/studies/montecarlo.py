@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from lfjc.derive.cards import PAPER_LAWS
 from lfjc.core.atomic import write_text_atomic
 from lfjc.sim.metrics import itae
 from lfjc.signals.reference import reference_samples
@@ -150,7 +151,7 @@ def _evaluate(logs: np.ndarray, t: np.ndarray, r: np.ndarray, vlim: float):
     return ic, ij, peak_x, peak_u, sat, finite
 
 
-def run_montecarlo(cfg, controllers=("lqr", "gdi", "agdi"), reference: str = "sine",
+def run_montecarlo(cfg, controllers=PAPER_LAWS, reference: str = "sine",
                    runs: int = 1000, spread: float = DEFAULT_SPREAD, seed: int = 0,
                    duration: float | None = None, jobs: int | None = None,
                    batch: int = DEFAULT_BATCH, progress: bool = True, stream=None,

@@ -30,12 +30,13 @@ from pathlib import Path
 
 import numpy as np
 
+from lfjc.derive.cards import PAPER_LAWS
 from lfjc.core.atomic import write_text_atomic
 from lfjc.studies.compare import PAPER_ITAE, SCENARIOS, deflection_itae
 from lfjc.derive import LABELS
 from lfjc.sim.metrics import ITAE_UNITS, itae
 
-STUDY = ("lqr", "gdi", "agdi")
+STUDY = PAPER_LAWS
 CELLS = tuple((sc, key) for sc in SCENARIOS for key in ("itae_xc", "itae_xjc"))
 LQR_R_SCALES = (1.0, 10.0, 100.0)
 HORIZONS = (10.0, 20.0)

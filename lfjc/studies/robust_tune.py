@@ -63,6 +63,7 @@ import casadi as ca
 import numpy as np
 
 from lfjc.derive import build_controller
+from lfjc.derive.cards import CARDS
 from lfjc.sim.diffsim import DiffSim
 from lfjc.studies.margins import (TARGET_MODULUS_MARGIN, ControllerModel, _series, controller_linearization,
                                   delayed_plant_matrices, frequency_response, plant_sensor_series, sensor_matrices)
@@ -70,7 +71,7 @@ from lfjc.model import PARAM_NAMES, param_vector
 from lfjc.studies.tune import (ACCEPTABLE_OBJ_CHANGE, ACCEPTABLE_TOL, BestIterate, TuneError, _GuardedObjective,
                                _mix, comment_safe, lqr_gain_expr, sample_plants, worst_margins)
 
-CONTROLLERS = ("lqr", "gdi", "agdi")
+CONTROLLERS = tuple(c.name for c in CARDS if c.robust_shape is not None)   # lfjc.derive.cards
 MARGIN_SENSOR = "rig"
 MARGIN_DELAY = 1.0
 # The grid constraints use m = 0.5 plus this, so that the dense check of lfjc.studies.margins (7500
@@ -78,7 +79,7 @@ MARGIN_DELAY = 1.0
 GRID_MARGIN_PAD = 0.01
 N_FREQ = 160
 F_MIN_HZ = 0.2
-SHAPES = {"lqr": ("s", "r"), "gdi": ("s", "d1", "d2", "wf"), "agdi": ("s", "d1", "d2", "wf")}
+SHAPES = {c.name: c.robust_shape for c in CARDS if c.robust_shape is not None}
 DEFAULT_BOX = 4.0  # every factor in [1/4, 4] of its start
 
 

@@ -216,11 +216,13 @@ def lqr_gain_parameterization(cfg, law: ControllerLaw, factor: float) -> Paramet
 
 def parameterization(cfg, law, factor=10.0, explicit=None, lqr_parameters="budgets") -> Parameterization:
     explicit = explicit or {}
-    if law.name == "lqr" and lqr_parameters == "gains":
+    from lfjc.derive.cards import card
+    tuner = card(law.name).tuner
+    if tuner == "lqr" and lqr_parameters == "gains":
         return lqr_gain_parameterization(cfg, law, factor)
-    if law.name == "lqr":
+    if tuner == "lqr":
         return lqr_parameterization(cfg, law, factor, explicit)
-    if law.name not in ("gdi", "agdi"):
+    if tuner != "two_loop":
         raise TuneError(f"{law.name}: no tuning parameterization (its gains follow from the [lqr] budgets "
                         f"and [{law.name}]); tune lqr's budgets instead")
     unknown = set(explicit) - set(law.param_names)
@@ -610,26 +612,17 @@ def tuned_compare_markdown(res: dict) -> str:
 # Search: s_max, s_max q, s_max q^2, ... until a feasible s, then bisection between it and the
 # last infeasible one to a relative width `rtol`.
 
-SCALE_KEYS = {"lqr": ("lqr", ("position_budget", "velocity_budget")),
-              "lqi": ("lqr", ("position_budget", "velocity_budget")),
-              "gdi": ("two_loop", ("c1", "c2", "c3", "c4")),
-              "agdi": ("two_loop", ("c1", "c2", "c3", "c4"))}
-
-
 def bandwidth_scaled(cfg, controller: str, s: float):
-    """``cfg`` with the controller's bandwidth scaled by ``s`` (see above)."""
+    """``cfg`` with the controller's bandwidth scaled by ``s`` (see above; the law's card,
+    :attr:`lfjc.derive.cards.LawCard.bandwidth`, lists the keys and their powers of s)."""
+    from lfjc.derive.cards import card
     if not (s > 0 and math.isfinite(s)):
         raise TuneError(f"bandwidth scale must be a finite number > 0, got {s!r}")
-    if controller in ("lqr", "lqi"):
-        q = cfg.lqr
-        out = cfg.replace("lqr", position_budget=q.position_budget / s, velocity_budget=q.velocity_budget / s)
-        if controller == "lqi":
-            out = out.replace("lqi", integral_budget=cfg.lqi.integral_budget / s)
-        return out
-    if controller in ("gdi", "agdi"):
-        t = cfg.two_loop
-        return cfg.replace("two_loop", c1=t.c1 * s, c2=t.c2 * s * s, c3=t.c3 * s, c4=t.c4 * s * s)
-    raise TuneError(f"{controller}: no bandwidth scale")
+    try:
+        c = card(controller)
+    except ValueError:
+        raise TuneError(f"{controller}: no bandwidth scale") from None
+    return c.bandwidth_scaled(cfg, s)
 
 
 def plant_configs(cfg, n: int, seed: int = 0) -> list:

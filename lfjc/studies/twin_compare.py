@@ -18,8 +18,9 @@ import numpy as np
 
 from lfjc.core.atomic import write_text_atomic
 from lfjc.sim.metrics import compute_metrics
+from lfjc.derive.cards import PAPER_LAWS
 
-CONTROLLERS = ("lqr", "gdi", "agdi")
+CONTROLLERS = PAPER_LAWS   # the paper's three laws (lfjc.derive.cards)
 REFERENCES = ("square", "sine")
 
 # Paper, Tables 3-4 (experiment), ITAE, units and T not stated.
