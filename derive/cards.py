@@ -82,6 +82,31 @@ CARDS = (
             _LQR_BANDWIDTH + (("lqi", "integral_budget", -1),), None, None, False),
 )
 
+EXTRA_LAWS_ENV = "LFJC_EXTRA_LAWS"
+
+
+def _extra_cards() -> tuple:
+    """Laws outside the package: ``LFJC_EXTRA_LAWS=module:NAME[,module:NAME...]``, each NAME a
+    :class:`LawCard` in an importable module, read once when the cards are first imported.
+    A card there is a law like the built-in ones (simulate, codegen, the harness, the boards)."""
+    import os
+    spec = os.environ.get(EXTRA_LAWS_ENV, "").strip()
+    out = []
+    for item in filter(None, (x.strip() for x in spec.split(","))):
+        module, _, name = item.partition(":")
+        try:
+            c = getattr(importlib.import_module(module), name or "CARD")
+        except (ImportError, AttributeError) as exc:
+            raise ImportError(f"{EXTRA_LAWS_ENV}: {item}: {exc}") from None
+        if not isinstance(c, LawCard):
+            raise ImportError(f"{EXTRA_LAWS_ENV}: {item} is not a LawCard")
+        if not c.name.isidentifier() or not c.name.islower() or c.name in {x.name for x in CARDS + tuple(out)}:
+            raise ImportError(f"{EXTRA_LAWS_ENV}: {item}: the name {c.name!r} must be a new lower-case identifier")
+        out.append(c)
+    return tuple(out)
+
+
+CARDS = CARDS + _extra_cards()
 BY_NAME = {c.name: c for c in CARDS}
 # The paper's three laws, in its order: the comparisons of Tables 1-4 and Figs. 4-9.
 PAPER_LAWS = tuple(c.name for c in CARDS if c.paper)
