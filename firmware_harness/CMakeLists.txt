@@ -38,7 +38,7 @@ set(LFJC_STRICT_FLAGS -Wall -Wextra -Werror -pedantic)
 
 # --- hand-written core ------------------------------------------------------------------
 add_library(lfjc_fw_core STATIC
-  src/cli.c src/controllers.c src/daq_sim.c src/gains.c src/gains_reload.c src/loop.c src/refsig.c src/scenario.c
+  src/cli.c src/controllers.c src/daq_sim.c src/gains.c src/gains_reload.c src/loop.c src/refsig.c src/sample.c src/scenario.c
   src/rt.c src/runlog.c src/supervisor.c src/rig_profile.c src/rig_check.c src/fatal.c)
 target_include_directories(lfjc_fw_core PUBLIC src)
 target_compile_options(lfjc_fw_core PRIVATE ${LFJC_STRICT_FLAGS})

@@ -8,6 +8,7 @@
 #include "lfjc_api.h"
 #include "lfjc_vfilter.h"
 #include "rt.h"
+#include "sample.h"
 
 /* One log row in the schema's harness layout (lfjc_log_schema.h): measured values. */
 static void fill_row(double *row, double t, const lfjc_ref *r, const lfjc_meas *y, double u,
@@ -85,6 +86,7 @@ void loop_run(const loop_config *c, loop_result *res)
     const daq_ops *ops = c->ops;
     const int ndiag = c->ctrl->ndiag;
     supervisor sup;
+    sample_ctx sc;
     rt_period per;
     lfjc_real z[LFJC_VFILTER_NZ];
     lfjc_real diag[CTRL_MAX_NDIAG];
@@ -100,6 +102,14 @@ void loop_run(const loop_config *c, loop_result *res)
     res->last_reload_step = -1;
     res->last_voltage = 0.0; /* open() leaves the output at 0 V */
     sup_init(&sup, c->T_s);
+    sc.ctrl = c->ctrl;
+    sc.state = c->ctrl_state;
+    sc.gains = c->gains;
+    sc.filter_z = z;
+    sc.ideal = c->ideal;
+    sc.sup = &sup;
+    sc.stamp = NULL;
+    sc.worst_step = 0;
 
     rc = ops->watchdog_arm(c->daq, c->watchdog_timeout_s, 0.0);
     if (rc < 0) {
@@ -119,7 +129,7 @@ void loop_run(const loop_config *c, loop_result *res)
         lfjc_ref r;
         lfjc_meas y;
         double pos_m[2];               /* DAQ side: double whatever the precision */
-        lfjc_real pos[2], vel[2] = {0, 0}, u_ctrl = 0;
+        lfjc_real pos[2], vel[2] = {0, 0};
         double u = 0.0;
 
         if ((sig = rt_wait(&per)) != 0) {
@@ -186,42 +196,9 @@ void loop_run(const loop_config *c, loop_result *res)
             ops->tap_positions(c->daq, k, pos_m);
         pos[0] = (lfjc_real)pos_m[0];
         pos[1] = (lfjc_real)pos_m[1];
-        if (!c->ideal) {
-            if (k == 0 && lfjc_vfilter_init(pos, z) != 0)
-                cause = FW_FILTER_ERROR;
-            else if (lfjc_vfilter_step(pos, z, vel) != 0)
-                cause = FW_FILTER_ERROR;
-        }
-        y.x_c = pos[0];
-        y.x_jc = pos[1];
-        y.v_c = cause == FW_RUNNING ? vel[0] : NAN;
-        y.v_jc = cause == FW_RUNNING ? vel[1] : NAN;
         r = ref_sample(&c->ref, k);
-
-        if (cause == FW_RUNNING)
-            cause = sup_check_measurement(&sup, &y);
-        if (cause == FW_RUNNING && k == 0) {
-            /* On the rig the first sample has no velocity information: the controller
-             * starts from rest at the first positions (as the Python simulator does),
-             * while its first step sees the filter's output. */
-            lfjc_meas y0 = y;
-            if (!c->ideal)
-                y0.v_c = y0.v_jc = 0.0;
-            rc = c->gains != NULL ? c->ctrl->init_p(&y0, &r, c->ctrl_state, c->gains)
-                                  : c->ctrl->init(&y0, &r, c->ctrl_state);
-            if (rc == LFJC_ERR_NONFINITE)
-                cause = FW_CONTROLLER_NONFINITE;
-            else if (rc != 0)
-                cause = FW_CONTROLLER_INIT_ERROR;
-        }
-        if (cause == FW_RUNNING) {
-            /* LFJC_ERR_NONFINITE (a non-finite input, state or result the supervisor's
-             * measurement check cannot see, e.g. an overflowing controller state) stops
-             * as controller_nonfinite; the stop writes 0 V whatever u_ctrl holds. */
-            rc = c->gains != NULL ? c->ctrl->step_p(&y, &r, c->ctrl_state, &u_ctrl, diag, c->gains)
-                                  : c->ctrl->step(&y, &r, c->ctrl_state, &u_ctrl, diag);
-            cause = sup_check_command(&sup, rc, (double)u_ctrl, &u);
-        }
+        sc.gains = c->gains;
+        cause = sample_compute(&sc, k, pos, vel, &r, &y, &u, diag);
         if (cause != FW_RUNNING) {
             /* The stop's 0 V is this sample's command; diagnostics were not computed. A
              * non-finite measurement is left out: log readers reject non-finite data, and

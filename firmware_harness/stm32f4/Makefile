@@ -71,7 +71,7 @@ endif
 GEN_WRAPPER_SRCS := $(foreach c,$(CONTROLLERS),lfjc_$(c)) lfjc_vfilter lfjc_reference lfjc_plant
 GEN_CASADI_SRCS  := $(foreach c,$(CONTROLLERS),lfjc_$(c)_casadi lfjc_$(c)_p_casadi) lfjc_vfilter_casadi lfjc_reference_casadi lfjc_plant_casadi
 GEN_OBJS  := $(foreach f,$(GEN_WRAPPER_SRCS) $(GEN_CASADI_SRCS),$(BUILD)/gen/$(f).o)
-SHARED_OBJS := $(BUILD)/supervisor.o $(BUILD)/refsig.o $(BUILD)/controllers.o $(BUILD)/startup.o \
+SHARED_OBJS := $(BUILD)/supervisor.o $(BUILD)/sample.o $(BUILD)/refsig.o $(BUILD)/controllers.o $(BUILD)/startup.o \
                $(BUILD)/link_parse.o
 
 .PHONY: all size clean

@@ -42,6 +42,7 @@
 #include "link_parse.h"
 #include "refsig.h"
 #include "rx_ring.h"
+#include "sample.h"
 #include "stm32f4_regs.h"
 #include "supervisor.h"
 #include "usart_brr.h"
@@ -271,6 +272,7 @@ static struct {
     long n_steps;
     long k;
     supervisor sup;
+    sample_ctx sc;
     lfjc_real z[LFJC_VFILTER_NZ];
     lfjc_ref r_next;
     struct link_end end;
@@ -378,25 +380,6 @@ static void ctrl_choose(const ctrl_adapter *c)
 #endif
 }
 
-/* The chosen law's entry points: the same table row in both images. */
-static int ctrl_init(const lfjc_meas *y0, const lfjc_ref *r0)
-{
-#ifdef LFJC_RUNTIME_GAINS
-    return run.ctrl->init_p(y0, r0, ctrl_state_storage(), gains);
-#else
-    return run.ctrl->init(y0, r0, ctrl_state_storage());
-#endif
-}
-
-static int ctrl_step(const lfjc_meas *y, const lfjc_ref *r, lfjc_real *u, lfjc_real *diag)
-{
-#ifdef LFJC_RUNTIME_GAINS
-    return run.ctrl->step_p(y, r, ctrl_state_storage(), u, diag, gains);
-#else
-    return run.ctrl->step(y, r, ctrl_state_storage(), u, diag);
-#endif
-}
-
 /* Encoder counts to metres: (lfjc_real)((double)c * LFJC_ENCODER_M_PER_COUNT). The generated
  * single-precision constant is a float, so for |c| <= 2^24 (385 m) the double product of
  * two 24-bit values is exact and its one rounding to float is the float product's. */
@@ -414,12 +397,12 @@ static void sample(uint32_t t_entry)
     const long k = run.k;
     const int ndiag = run.ctrl->ndiag;
     row_frame row;
-    lfjc_real pos[2], vel[2] = {0, 0}, u_ctrl = 0;
+    lfjc_real pos[2];
     sup_real u = 0;
     int32_t counts[2];
-    int nan_tap = 0, rc;
-    uint32_t detail, t0, t1;
-    fw_cause cause = FW_RUNNING;
+    int nan_tap = 0;
+    uint32_t detail;
+    fw_cause cause;
     lfjc_meas y;
     lfjc_ref r = run.r_next;
 
@@ -446,30 +429,8 @@ static void sample(uint32_t t_entry)
     pos[1] = counts_to_m(counts[1]);
     if (nan_tap)
         pos[0] = (lfjc_real)NAN;   /* the emulation's test tap, as the host harness's sensor-nan */
-    if (k == 0 && lfjc_vfilter_init(pos, run.z) != 0)
-        cause = FW_FILTER_ERROR;
-    else if (lfjc_vfilter_step(pos, run.z, vel) != 0)
-        cause = FW_FILTER_ERROR;
-    y.x_c = pos[0];
-    y.x_jc = pos[1];
-    y.v_c = cause == FW_RUNNING ? vel[0] : (lfjc_real)NAN;
-    y.v_jc = cause == FW_RUNNING ? vel[1] : (lfjc_real)NAN;
-    if (cause == FW_RUNNING)
-        cause = sup_check_measurement(&run.sup, &y);
-    if (cause == FW_RUNNING && k == 0) {
-        lfjc_meas y0 = y;
-        y0.v_c = y0.v_jc = 0;
-        if (ctrl_init(&y0, &r) != 0)
-            cause = FW_CONTROLLER_INIT_ERROR;
-    }
-    if (cause == FW_RUNNING) {
-        t0 = io_stamp();
-        rc = ctrl_step(&y, &r, &u_ctrl, ROW_DIAG(&row));
-        t1 = io_stamp();
-        if (t1 - t0 > run.end.worst_step)
-            run.end.worst_step = t1 - t0;
-        cause = sup_check_command(&run.sup, rc, (sup_real)u_ctrl, &u);
-    }
+    cause = sample_compute(&run.sc, k, pos, NULL, &r, &y, &u, ROW_DIAG(&row));
+    run.end.worst_step = run.sc.worst_step;
     if (cause != FW_RUNNING) {
         if (cause != FW_SENSOR_NONFINITE && cause != FW_FILTER_ERROR)
             push_row(&row, k, &r, &y, 0, 0, ndiag);
@@ -710,6 +671,19 @@ static void command(char *line)
             sup_init(&run.sup, LFJC_T_S);
             /* the clamp at what the output stage reproduces: the logged command is the applied one */
             sup_limit_voltage(&run.sup, IO_VOLTAGE_LIMIT);
+            /* the per-sample computation shared with the host harness (../src/sample.c) */
+            run.sc.ctrl = run.ctrl;
+            run.sc.state = ctrl_state_storage();
+#ifdef LFJC_RUNTIME_GAINS
+            run.sc.gains = gains;
+#else
+            run.sc.gains = NULL;
+#endif
+            run.sc.filter_z = run.z;
+            run.sc.ideal = 0;
+            run.sc.sup = &run.sup;
+            run.sc.stamp = io_stamp;
+            run.sc.worst_step = 0;
             ref_prepare(&run.ref, &run.ref_p);
             run.r_next = ref_sample_prepared(&run.ref_p, 0);
             tx_text(LINK_OK, "start");
