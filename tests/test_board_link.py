@@ -441,7 +441,7 @@ def test_a_stop_sent_into_a_flood_during_the_control_interrupt_is_obeyed_every_t
     interrupts (tests/data/rx_interleave.c): 1,000 tries of a "stop" line whose bytes arrive
     at 2 Mbaud inside a flood of other commands, during the control interrupt. With the
     receive interrupt above the control interrupt, as fw.c sets them, every stop is parsed
-    and nothing overruns, with the interrupt at its measured worst (2,421 instructions, two
+    and nothing overruns, with the interrupt at its measured worst (2,447 instructions, two
     cycles each) and at three times that; below it, as the image was before, stops are lost."""
     src = (FW / "fw.c").read_text()
     prio = {name: int(v) for name, v in re.findall(r"#define PRIO_(USART2|TIM3) (\d+)u", src)}
@@ -455,9 +455,9 @@ def test_a_stop_sent_into_a_flood_during_the_control_interrupt_is_obeyed_every_t
         out = subprocess.run([str(exe), order, str(cycles), "1000"], capture_output=True, text=True, check=True)
         return dict(zip(*[iter(out.stdout.split())] * 2))
 
-    for cycles in (2 * 2421, 3 * 2 * 2421):
+    for cycles in (2 * 2447, 3 * 2 * 2447):
         assert run("above", cycles) == {"tries": "1000", "obeyed": "1000", "overruns": "0", "dropped": "0"}
-    below = run("below", 2 * 2421)
+    below = run("below", 2 * 2447)
     assert int(below["obeyed"]) < 1000 and int(below["overruns"]) > 0, below
 
 
