@@ -25,8 +25,6 @@ import subprocess
 import tempfile
 from pathlib import Path
 
-import casadi as ca
-import numpy as np
 
 
 from lfjc.core.trust import TrustError, untrusted
@@ -122,6 +120,7 @@ class NativeFunction:
         self._arg = (ptr * max(n_arg, 1))()
         self._res = (ptr * max(n_res, 1))()
         self._iw = (ctypes.c_longlong * max(n_iw, 1))()
+        import numpy as np
         self._w = np.zeros(max(n_w, 1))
         self._wp = self._w.ctypes.data_as(ptr)
         self._ptr = ptr
@@ -150,6 +149,7 @@ def compile_function(fn: ca.Function, also=(), suffix: str = "") -> Path:
     """Code-generate ``fn`` (and the Functions in ``also``, e.g. ``fn.reverse(1)``, into the
     same library) and compile it with the host C compiler into the cache, keyed by the hash
     of the C source; return the shared library's path (verified, see the module note)."""
+    import casadi as ca   # here, not at import: the C-sources path (compile_sources) needs none
     name = fn.name()
     with tempfile.TemporaryDirectory() as tmp:
         cg = ca.CodeGenerator(f"{name}.c", {"with_header": False, "verbose": False})
@@ -174,6 +174,35 @@ def compile_function(fn: ca.Function, also=(), suffix: str = "") -> Path:
                 Path(work, f"{stem}.c").write_text(src)
                 subprocess.run([_compiler(), *CFLAGS, "-fPIC", "-shared", f"{stem}.c", "-o", "lib.so",
                                 "-lm"], check=True, capture_output=True, cwd=work)
+                store(Path(work, "lib.so"), so)
+    return so
+
+
+def compile_sources(name: str, sources, include_dirs=(), cflags=CFLAGS) -> Path:
+    """Compile C ``sources`` (with ``include_dirs``) into a shared library in the same cache
+    as :func:`compile_function`, keyed by the hash of the sources, of every header in the
+    include directories and of the flags; return its path (verified)."""
+    h = hashlib.sha256()
+    for f in [*map(Path, sources), *sorted(p for d in include_dirs for p in Path(d).glob("*.h"))]:
+        h.update(f.name.encode() + b"\0" + f.read_bytes() + b"\0")
+    h.update(" ".join(cflags).encode())
+    d = private_dir(cache_dir())
+    stem = f"{name}_{h.hexdigest()[:20]}"
+    so = d / f"{stem}.so"
+    if verified(so):
+        return so
+    with file_lock(d / f".{stem}.lock"):
+        if not verified(so):
+            cc = _compiler()
+            if cc is None:
+                raise FileNotFoundError("no host C compiler (gcc)")
+            with _notice(f"compiling {name} (once: it is cached in {d})"), \
+                    tempfile.TemporaryDirectory(dir=d, prefix=".build-") as work:
+                p = subprocess.run([cc, *cflags, "-fPIC", "-shared", *(f"-I{i}" for i in include_dirs),
+                                    *map(str, sources), "-o", "lib.so", "-lm"], capture_output=True, text=True,
+                                   cwd=work)
+                if p.returncode != 0:
+                    raise RuntimeError(f"compiling {name} failed: {p.stderr.strip()[:200]}")
                 store(Path(work, "lib.so"), so)
     return so
 

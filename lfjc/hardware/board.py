@@ -40,13 +40,13 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from lfjc.core import link_schema, stop_causes
-from lfjc.core.config import PROJECT_ROOT
+from lfjc.core import link_schema, project, stop_causes
 from lfjc.hardware.harness import HarnessError, build_error_line, image_size, make_images
 
-FW_DIR = PROJECT_ROOT / "firmware_harness" / "stm32f4"
-BUILD_DIR = PROJECT_ROOT / "build" / "stm32f4"
-GENERATED_DIR = PROJECT_ROOT / "generated_c"
+# Where these are: lfjc.core.project (the project directory, else the packaged copies).
+FW_DIR = project.FIRMWARE_DIR / "stm32f4"
+BUILD_DIR = project.BUILD_ROOT / "stm32f4"
+GENERATED_DIR = project.GENERATED_DIR
 BOARDS = ("stm32f4",)
 PROBES = ("stlink",)
 IMAGE = "lfjc_stm32f4"
@@ -708,21 +708,13 @@ class Plant:
     """``lfjc_plant_step`` of ``generated_c/single`` (float), compiled with the host's C compiler."""
 
     def __init__(self, generated_dir: Path | None = None, build_dir: Path | None = None):
+        from lfjc.core.native import compile_sources
         single = Path(generated_dir or GENERATED_DIR).resolve() / "single"
-        out = Path(build_dir or BUILD_DIR) / "host"
-        out.mkdir(parents=True, exist_ok=True)
-        lib = out / "liblfjc_plant_single.so"
-        srcs = [single / "lfjc_plant.c", single / "lfjc_plant_casadi.c"]
-        if not lib.exists() or any(s.stat().st_mtime > lib.stat().st_mtime for s in srcs):
-            cc = shutil.which(os.environ.get("CC", "gcc")) or shutil.which("cc")
-            if cc is None:
-                raise BoardError("no host C compiler (gcc) for the virtual cart's plant")
-            tmp = lib.with_suffix(f".{os.getpid()}.tmp")
-            p = subprocess.run([cc, "-O2", "-ffp-contract=off", "-fPIC", "-shared", f"-I{single}", *map(str, srcs),
-                                "-o", str(tmp), "-lm"], capture_output=True, text=True)
-            if p.returncode != 0:
-                raise BoardError(f"compiling the virtual cart's plant failed: {p.stderr.strip()[:200]}")
-            tmp.replace(lib)
+        try:   # the hash-checked compile cache of lfjc.core.native (build_dir is not used)
+            lib = compile_sources("lfjc_plant_single", [single / "lfjc_plant.c", single / "lfjc_plant_casadi.c"],
+                                  [single], ["-O2", "-ffp-contract=off"])
+        except (OSError, RuntimeError) as exc:
+            raise BoardError(f"the virtual cart's plant: {exc}") from None
         self._lib = ctypes.CDLL(str(lib))
         self._step = self._lib.lfjc_plant_step
         self._step.argtypes = [ctypes.POINTER(ctypes.c_float), ctypes.c_float, ctypes.POINTER(ctypes.c_float)]
