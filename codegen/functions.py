@@ -43,7 +43,7 @@ from lfjc.model import PARAM_NAMES, _SymParams, coulomb_forces, plant_rhs, plant
 from lfjc.model.delay import delay_line_function
 from lfjc.model.disturbance import SHAPES as DISTURBANCE_SHAPES
 from lfjc.model.disturbance import shape_function
-from lfjc.model.sensor import encoder_counts, quantize_voltage, saturate, vfilter_functions
+from lfjc.model.sensor import encoder_counts, quantize_voltage, saturate, velocity_filter
 from lfjc.signals.reference import KINDS as REFERENCE_KINDS
 from lfjc.signals.reference import reference_function
 
@@ -113,7 +113,7 @@ def plant_step_forces(substeps: int) -> ca.Function:
 
 def vfilter_functions_c(cfg) -> dict[str, ca.Function]:
     vf = cfg.velocity_filter
-    init, step = vfilter_functions(vf.cutoff_hz, vf.zeta, cfg.sampling.T_s)
+    init, step = velocity_filter(vf, cfg.sampling.T_s)
     return {"init": renamed(init, "lfjc_vfilter_casadi_init"),
             "step": renamed(step, "lfjc_vfilter_casadi_step")}
 

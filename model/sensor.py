@@ -47,6 +47,12 @@ def filter_matrices(cutoff_hz: float, zeta: float, T_s: float):
         return tuple(extended.to_double(M) for M in mats)
 
 
+def velocity_filter(vf, T_s: float):
+    """:func:`vfilter_functions` of a ``[velocity_filter]`` section (``vf.cutoff_hz``,
+    ``vf.zeta``: :class:`lfjc.core.config.VelocityFilterParams`) at the sample time ``T_s``."""
+    return vfilter_functions(vf.cutoff_hz, vf.zeta, T_s)
+
+
 def vfilter_functions(cutoff_hz: float, zeta: float, T_s: float):
     """``(vfilter_init, vfilter_step)`` CasADi Functions for both carts.
 

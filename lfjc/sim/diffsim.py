@@ -154,13 +154,12 @@ def performance_function(cfg, law: ControllerLaw, n: int, path: str = "ideal", s
         s0 = ca.vertcat(ca.MX.zeros(4), z0, ca.MX.zeros(VF_NZ))
         _, L = acc(s0, R, P, TH)
     else:
-        from lfjc.model.sensor import vfilter_functions
+        from lfjc.model.sensor import velocity_filter
         sc = tuning_scenario(cfg, scenario)
         sample, plant, opts = _twin_sample(cfg, law, sc)
         acc = sample.mapaccum(f"lfjc_perf_twin_acc_{n}", n, [0], [0])
         W = ca.DM(twin_noise(cfg, n, scenario))
-        vf_init, _ = vfilter_functions(cfg.velocity_filter.cutoff_hz, cfg.velocity_filter.zeta,
-                                       cfg.sampling.T_s)
+        vf_init, _ = velocity_filter(cfg.velocity_filter, cfg.sampling.T_s)
         pos0 = W[:, 0]
         z0 = law.init(ca.vertcat(pos0, 0, 0), R[:, 0], P)
         s0 = ca.vertcat(ca.MX.zeros(4), z0, vf_init(pos0), ca.MX.zeros(opts.holds))

@@ -44,7 +44,7 @@ from lfjc.model import PARAM_NAMES, force_accelerations, plant_rhs, plant_step_a
 from lfjc.model import smooth_sign
 from lfjc.model.delay import MAX_DELAY, delay_inputs, delay_split, segment_durations
 from lfjc.model.sensor import NZ as VF_NZ
-from lfjc.model.sensor import quantize_positions, quantize_voltage, saturate, vfilter_functions
+from lfjc.model.sensor import quantize_positions, quantize_voltage, saturate, velocity_filter
 
 PLANT_FORMS = ("rk4", "affine", "coef")
 SENSORS = ("ideal", "rig")
@@ -237,7 +237,7 @@ def loop_sample(cfg, law, opts: LoopOptions) -> ca.Function:
     if opts.sensor == "ideal" and opts.quantization:
         raise ValueError("quantization needs the rig sensor path")
     T_s = cfg.sampling.T_s
-    _, vf_step = vfilter_functions(cfg.velocity_filter.cutoff_hz, cfg.velocity_filter.zeta, T_s)
+    _, vf_step = velocity_filter(cfg.velocity_filter, T_s)
     nz, nh = law.nz, opts.holds
     s = ca.SX.sym("s", 4 + nz + VF_NZ + nh)
     ref = ca.SX.sym("ref", 5)
@@ -287,7 +287,7 @@ def initial_state(cfg, law, opts: LoopOptions, x0, ref0, p, noise0=(0.0, 0.0), v
             pos = quantize_positions(pos, cfg.hardware.encoder_m_per_count)
         y0 = np.concatenate([pos, [0.0, 0.0]])
         if vf_init is None:
-            vf_init, _ = vfilter_functions(cfg.velocity_filter.cutoff_hz, cfg.velocity_filter.zeta, cfg.sampling.T_s)
+            vf_init, _ = velocity_filter(cfg.velocity_filter, cfg.sampling.T_s)
         zf0 = np.array(vf_init(pos)).ravel()
     z0 = np.array(law.init(y0, ref0, p)).ravel()
     return np.concatenate([x0, z0, zf0, np.zeros(opts.holds)])

@@ -29,7 +29,7 @@ from lfjc.core.atomic import atomic_path
 from lfjc.derive import ControllerLaw
 from lfjc.sim.loop import LoopOptions, apply_position_limit, initial_state, loop_sample
 from lfjc.model import param_vector, plant_step_affine
-from lfjc.model.sensor import vfilter_functions
+from lfjc.model.sensor import velocity_filter
 from lfjc.core.native import NativeFunction, _compiler, compile_function
 from lfjc.signals.reference import reference_samples
 
@@ -131,7 +131,7 @@ class ClosedLoop:
     def __init__(self, cfg, law: ControllerLaw, sensor: str = "ideal", backend: str | None = None):
         self.cfg, self.law, self.sensor = cfg, law, sensor
         self.T_s = cfg.sampling.T_s
-        self._vf_init, _ = vfilter_functions(cfg.velocity_filter.cutoff_hz, cfg.velocity_filter.zeta, self.T_s)
+        self._vf_init, _ = velocity_filter(cfg.velocity_filter, self.T_s)
         self.theta = param_vector(cfg)
         nz, nd = law.nz, law.step.size1_out(2)
         self.nd = nd

@@ -34,7 +34,7 @@ from lfjc.derive import ControllerLaw
 from lfjc.sim.loop import N_THETA, TWIN_PARAM_NAMES, ContinuousPlant, _Params, friction_forces, initial_state
 from lfjc.sim.loop import loop_sample, options_for, plant_parameters
 from lfjc.model import PARAM_NAMES, plant_rhs, plant_step_affine, rk4, smooth_sign
-from lfjc.model.sensor import vfilter_functions
+from lfjc.model.sensor import velocity_filter
 from lfjc.sim.scenario import Scenario
 from lfjc.core.native import NativeFunction
 from lfjc.sim.simulate import CHUNK, SimResult, native, run_references
@@ -146,8 +146,7 @@ class TwinLoop:
         self.scenario = _scenario(cfg, scenario)
         self.opts = twin_options(cfg, self.scenario)
         self.T_s = cfg.sampling.T_s
-        self._vf_init, _ = vfilter_functions(cfg.velocity_filter.cutoff_hz, cfg.velocity_filter.zeta,
-                                             self.T_s)
+        self._vf_init, _ = velocity_filter(cfg.velocity_filter, self.T_s)
         sample = loop_sample(cfg, law, self.opts)
         self.sample = sample
         self.ns = sample.size1_in(0)

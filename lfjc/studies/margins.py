@@ -40,7 +40,7 @@ import numpy as np
 from lfjc.derive import ControllerLaw, build_controller
 from lfjc.model import STATE_NAMES, linearize, plant_step
 from lfjc.model.sensor import saturate as clamp
-from lfjc.model.sensor import vfilter_functions
+from lfjc.model.sensor import velocity_filter
 
 SENSORS = ("ideal", "rig")
 PLANT_MODELS = ("zoh", "rk4")
@@ -160,7 +160,7 @@ def sensor_matrices(cfg, sensor: str):
     if sensor == "ideal":
         return np.zeros((0, 0)), np.zeros((0, 4)), np.zeros((4, 0)), np.eye(4), []
     vf = cfg.velocity_filter
-    _, vf_step = vfilter_functions(vf.cutoff_hz, vf.zeta, cfg.sampling.T_s)
+    _, vf_step = velocity_filter(vf, cfg.sampling.T_s)
     x = ca.SX.sym("x", 4)
     zf = ca.SX.sym("zf", vf_step.size1_in(1))
     pos = x[:2]
@@ -579,7 +579,7 @@ def closed_loop_sample(cfg, law: ControllerLaw, sensor: str = "ideal", delay: fl
     x, zf, z, buf = s[:4], s[4:4 + nf], s[4 + nf:4 + nf + law.nz], s[4 + nf + law.nz:]
     if sensor == "rig":
         vf = cfg.velocity_filter
-        _, vf_step = vfilter_functions(vf.cutoff_hz, vf.zeta, T)
+        _, vf_step = velocity_filter(vf, T)
         vel, zf_next = vf_step(x[:2], zf)
         y = ca.vertcat(x[:2], vel)
     else:
@@ -609,7 +609,7 @@ def closed_loop_state0(cfg, law: ControllerLaw, sensor: str, delay: float, x0=No
     parts = [x0]
     if sensor == "rig":
         vf = cfg.velocity_filter
-        vf_init, _ = vfilter_functions(vf.cutoff_hz, vf.zeta, cfg.sampling.T_s)
+        vf_init, _ = velocity_filter(vf, cfg.sampling.T_s)
         parts.append(np.array(vf_init(x0[:2])).ravel())
     y0 = np.concatenate([x0[:2], [0.0, 0.0]]) if sensor == "rig" else x0
     parts.append(np.array(law.init(y0, np.zeros(5), p)).ravel())
