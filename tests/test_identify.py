@@ -8,7 +8,7 @@ from lfjc.core.config import load_config
 from lfjc.derive.lqr import build_lqr
 from lfjc.studies.identify import FIT_PARAMS, identify, read_log
 from lfjc.io.logs import LogError
-from lfjc.sim.simulate import write_csv
+from lfjc.io.logs import write_csv
 from lfjc.sim.twin import TwinLoop
 
 TRUE_FACTORS = {"K_s": 1.15, "m_jc": 0.9, "B_eq": 1.1, "B_eqjc": 1.4}

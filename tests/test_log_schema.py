@@ -12,7 +12,8 @@ from lfjc.core import log_schema
 from lfjc.derive import build_controller
 from lfjc.io.logs import log_metrics, read_log
 from lfjc.core.project import GENERATED_DIR
-from lfjc.sim.simulate import ClosedLoop, write_csv
+from lfjc.io.logs import write_csv
+from lfjc.sim.simulate import ClosedLoop
 
 
 @pytest.fixture(scope="module")

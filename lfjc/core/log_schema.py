@@ -1,6 +1,6 @@
 """The run-log schema: one definition of every column a run log may carry.
 
-Used by every writer and reader in Python (``lfjc.sim.simulate.write_csv``, ``lfjc.io.logs``,
+Used by every writer and reader in Python (``lfjc.io.logs.write_csv``, ``lfjc.io.logs``,
 ``lfjc.studies.identify``) and emitted by ``lfjc codegen`` as ``generated_c/lfjc_log_schema.h`` for
 the firmware harness (``firmware_harness/src/runlog.c``, ``loop.c``).
 

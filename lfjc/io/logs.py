@@ -584,12 +584,35 @@ def write_mat(cols: dict, path, meta: dict | None = None) -> Path:
     return Path(path)
 
 
+def write_csv(result, path, sidecar: dict | None = None, precision: str = "schema") -> None:
+    """A :class:`lfjc.sim.simulate.SimResult` as CSV in the simulated layout of :mod:`lfjc.core.log_schema` (header
+    ``t,r,x_c,x_jc,v_c,v_jc,u,y_x_c,y_x_jc,y_v_c,y_v_jc,...``), written atomically; numbers in
+    the schema's format (``precision="full"``: ``%.17g``, every double round-trips).
+
+    ``sidecar``: also write ``PATH.json`` (the harness's sidecar name) with these entries plus
+    the run's controller, sensor, T_s, steps, exit reason, stop step, scenario and the
+    ``columns`` (name, unit, meaning of each CSV column)."""
+    from lfjc.core.atomic import atomic_path
+    cols = result.columns()
+    data = np.column_stack(list(cols.values()))
+    with atomic_path(path) as tmp:
+        np.savetxt(tmp, data, delimiter=",", header=",".join(cols), comments="",
+                   fmt=log_schema.fmt(cols, precision))
+    if sidecar is not None:
+        import json
+
+        from lfjc.core.atomic import write_text_atomic
+        meta = {"controller": result.controller, "sensor": result.sensor, "T_s": result.T_s,
+                "steps": int(result.t.size), "stop_step": result.stop_step,
+                "exit_reason": result.exit_reason, "scenario": result.scenario,
+                "columns": log_schema.sidecar_columns(cols), **sidecar}
+        write_text_atomic(f"{path}.json", json.dumps(meta, indent=2, sort_keys=True) + "\n")
+
+
 def write_result(result, path, sidecar: dict | None = None) -> None:
     """A :class:`lfjc.sim.simulate.SimResult` as a log chosen by the suffix: ``.csv``
-    (:func:`lfjc.sim.simulate.write_csv`) or ``.mat`` (:func:`write_mat`, with the sidecar entries
+    (:func:`write_csv`) or ``.mat`` (:func:`write_mat`, with the sidecar entries
     also stored in the file). ``sidecar``: also write ``PATH.json`` as ``write_csv`` does."""
-    from lfjc.sim.simulate import write_csv
-
     if Path(path).suffix.lower() != ".mat":
         write_csv(result, path, sidecar=sidecar)
         return

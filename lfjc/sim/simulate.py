@@ -25,7 +25,6 @@ import casadi as ca
 import numpy as np
 
 from lfjc.core import log_schema
-from lfjc.core.atomic import atomic_path
 from lfjc.derive import ControllerLaw
 from lfjc.sim.loop import LoopOptions, apply_position_limit, initial_state, loop_sample
 from lfjc.model import param_vector, plant_step_affine
@@ -193,27 +192,3 @@ def run_references(cfg, reference: str, duration: float | None = None, frequency
     t = np.arange(int(round(duration / cfg.sampling.T_s))) * cfg.sampling.T_s
     return reference_samples(reference, t, rc.frequency if frequency is None else frequency,
                              rc.amplitude if amplitude is None else amplitude, rc.offset)
-
-
-def write_csv(result: SimResult, path, sidecar: dict | None = None, precision: str = "schema") -> None:
-    """The run as CSV in the simulated layout of :mod:`lfjc.core.log_schema` (header
-    ``t,r,x_c,x_jc,v_c,v_jc,u,y_x_c,y_x_jc,y_v_c,y_v_jc,...``), written atomically; numbers in
-    the schema's format (``precision="full"``: ``%.17g``, every double round-trips).
-
-    ``sidecar``: also write ``PATH.json`` (the harness's sidecar name) with these entries plus
-    the run's controller, sensor, T_s, steps, exit reason, stop step, scenario and the
-    ``columns`` (name, unit, meaning of each CSV column)."""
-    cols = result.columns()
-    data = np.column_stack(list(cols.values()))
-    with atomic_path(path) as tmp:
-        np.savetxt(tmp, data, delimiter=",", header=",".join(cols), comments="",
-                   fmt=log_schema.fmt(cols, precision))
-    if sidecar is not None:
-        import json
-
-        from lfjc.core.atomic import write_text_atomic
-        meta = {"controller": result.controller, "sensor": result.sensor, "T_s": result.T_s,
-                "steps": int(result.t.size), "stop_step": result.stop_step,
-                "exit_reason": result.exit_reason, "scenario": result.scenario,
-                "columns": log_schema.sidecar_columns(cols), **sidecar}
-        write_text_atomic(f"{path}.json", json.dumps(meta, indent=2, sort_keys=True) + "\n")

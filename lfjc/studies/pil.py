@@ -346,7 +346,7 @@ def run_pil(cfg, controller: str, reference: str, duration: float, precision: st
 
 
 def csv_result(res: PilResult):
-    """The run as a SimResult whose last column is ``mcu_step_instructions``, for ``write_csv``
+    """The run as a SimResult whose last column is ``mcu_step_instructions``, for ``lfjc.io.logs.write_csv``
     (same columns as ``lfjc simulate`` before it)."""
     s = res.sim
     return dataclasses.replace(s, diag=np.column_stack([s.diag, res.step_instructions]),

@@ -185,7 +185,7 @@ def write_twin_compare(runs: dict, cfg, out_dir, controllers=CONTROLLERS, scenar
     """``twin_tables.md``, ``twin_metrics.json``, ``twin_<reference>.png`` and one CSV log per
     twin run in ``out_dir`` (atomically); with a ``scenario`` each log gets a ``.json`` sidecar
     naming it and the metrics file records it."""
-    from lfjc.sim.simulate import write_csv
+    from lfjc.io.logs import write_csv
 
     out_dir = Path(out_dir)
     written = []
