@@ -282,7 +282,7 @@ def plant_sensor_series(plant, sens, extra: int = 0):
     return A, B, Cy
 
 
-def _series(plant, sens, cm: ControllerModel, gain: float = 1.0):
+def series_loop(plant, sens, cm: ControllerModel, gain: float = 1.0):
     """``(A, B, C)`` of ``v -> plant(+delay) -> sensor -> controller -> -gain u`` (no feedthrough:
     the sampled plant is strictly proper)."""
     A, B, Cy = plant_sensor_series(plant, sens, cm.A.shape[0])
@@ -305,7 +305,7 @@ def build_loop(cfg, law: ControllerLaw | str, sensor: str = "ideal", delay: floa
     plant = delayed_plant_matrices(cfg, delay, plant_model)
     sens = sensor_matrices(cfg, sensor)
     cm = controller_linearization(law, p)
-    A, B, C = _series(plant, sens, cm, gain)
+    A, B, C = series_loop(plant, sens, cm, gain)
     names = plant[4] + sens[4] + [f"{law.name}_z{i}" for i in cm.kept]
     L = ct.ss(A, B, C, np.zeros((1, 1)), T_s, name="L", inputs=["v"], outputs=["L"], states=names)
     P_c, P_d = plant_statespace(cfg, plant_model)
@@ -450,7 +450,7 @@ def critical_delay(cfg, law, sensor: str, delay: float = 0.0, p=None, plant_mode
     cm = controller_linearization(law, p)
 
     def rho(d):
-        A, B, C = _series(delayed_plant_matrices(cfg, delay + d, plant_model), sens, cm)
+        A, B, C = series_loop(delayed_plant_matrices(cfg, delay + d, plant_model), sens, cm)
         return float(np.max(np.abs(np.linalg.eigvals(A - B @ C))))
 
     if rho(0.0) >= 1.0:

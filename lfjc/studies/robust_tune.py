@@ -65,11 +65,11 @@ import numpy as np
 from lfjc.derive import build_controller
 from lfjc.derive.cards import CARDS
 from lfjc.sim.diffsim import DiffSim
-from lfjc.studies.margins import (TARGET_MODULUS_MARGIN, ControllerModel, _series, controller_linearization,
+from lfjc.studies.margins import (TARGET_MODULUS_MARGIN, ControllerModel, series_loop, controller_linearization,
                                   delayed_plant_matrices, frequency_response, plant_sensor_series, sensor_matrices)
 from lfjc.model import PARAM_NAMES, param_vector
-from lfjc.studies.tune import (ACCEPTABLE_OBJ_CHANGE, ACCEPTABLE_TOL, BestIterate, TuneError, _GuardedObjective,
-                               _mix, comment_safe, lqr_gain_expr, sample_plants, worst_margins)
+from lfjc.studies.tune import (ACCEPTABLE_OBJ_CHANGE, ACCEPTABLE_TOL, BestIterate, TuneError, GuardedObjective,
+                               weighted_itae, comment_safe, lqr_gain_expr, sample_plants, worst_margins)
 
 CONTROLLERS = tuple(c.name for c in CARDS if c.robust_shape is not None)   # lfjc.derive.cards
 MARGIN_SENSOR = "rig"
@@ -217,7 +217,7 @@ class RigLoopStability:
         cm = ControllerModel(A, B, C, D, self.kept, [], np.zeros(0))
         out = []
         for pl in self.plants:
-            Al, Bl, Cl = _series(pl, self.sens, cm)
+            Al, Bl, Cl = series_loop(pl, self.sens, cm)
             out.append(float(np.max(np.abs(np.linalg.eigvals(Al - Bl @ Cl)))))
         return np.array(out)
 
@@ -328,7 +328,7 @@ def robust_tune(cfg, controller: str, n: int = 8, seed: int = 0, scenarios=(), r
         for ds, idx, TH in sims:
             perf = ds.perf if len(idx) == 1 else ds.perf.map(len(idx), "thread", min(2, os.cpu_count() or 1))
             out = perf(p, ca.DM(TH), ca.DM(ds.refs(r)))
-            total = total + ca.sum2(_mix(out, w_xc))
+            total = total + ca.sum2(weighted_itae(out, w_xc))
         cost = cost + ca.log(total / n_all)
     rho_sim = ca.vertcat(*[ds.rho(p, ca.DM(TH[:, k])) for ds, idx, TH in sims for k in range(len(idx))])
 
@@ -342,9 +342,9 @@ def robust_tune(cfg, controller: str, n: int = 8, seed: int = 0, scenarios=(), r
     stab = RigLoopStability(cfg, law, pcs)
     p_fun = ca.Function("p_fun", [y], [p])
 
-    class Objective(_GuardedObjective):
+    class Objective(GuardedObjective):
         def eval(self, arg):
-            val = _GuardedObjective.eval(self, arg)
+            val = GuardedObjective.eval(self, arg)
             if math.isfinite(val[0]) and not np.all(stab.radii(np.array(p_fun(arg[0])).ravel()) < 1.0):
                 self.rejected += 1
                 return [float("nan")]

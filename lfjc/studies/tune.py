@@ -22,7 +22,7 @@ AD through the compiled simulation, :mod:`lfjc.sim.diffsim`)::
   proportional law asks for ``K * 0.04 m`` at each jump: 244 V for the default LQR).
   ``peak_u`` and ``rms_u`` are reported; ``--rms-limit`` adds an effort constraint.
 * Stability is a domain constraint: the cost is NaN where ``rho > rho_max`` (see
-  :class:`_GuardedObjective`), so IPOPT's line search never accepts an unstable point.
+  :class:`GuardedObjective`), so IPOPT's line search never accepts an unstable point.
 * Plants: the nominal config plant, or with ``--robust N`` N plants drawn uniformly from
   the box ``[1 - 0.2, 1 + 0.2] x nominal`` on ``K_s, m_jc, B_eq, B_eqjc`` (seeded); the
   cost is the mean over them, and the stability constraint holds for each.
@@ -259,7 +259,7 @@ class TuneResult:
     config_text: str = ""
 
 
-class _GuardedObjective(ca.Callback):
+class GuardedObjective(ca.Callback):
     """The cost as a CasADi Callback: value from the compiled forward simulation, gradient
     from the compiled reverse-mode derivative (exact).
 
@@ -318,7 +318,7 @@ class _GuardedObjective(ca.Callback):
 
 
 class _ObjectiveGradient(ca.Callback):
-    def __init__(self, obj: "_GuardedObjective", name, opts):
+    def __init__(self, obj: "GuardedObjective", name, opts):
         ca.Callback.__init__(self)
         self.obj = obj
         self.construct(name, opts)
@@ -360,8 +360,9 @@ class BestIterate(IterationCallback):
             self.progress(self.k, float(d["f"]), self.f)
 
 
-def _mix(out, w_xc):
-    return out[1] + w_xc * out[0]  # ITAE_xjc + w_xc ITAE_xc
+def weighted_itae(out, w_xc):
+    """The tuners' cost of one run from its ``(ITAE_xc, ITAE_xjc)``: ITAE_xjc + w_xc ITAE_xc."""
+    return out[1] + w_xc * out[0]
 
 
 def tune(cfg, controller: str, scenario: str = "both", robust: int = 0, seed: int = 0,
@@ -427,7 +428,7 @@ def tune(cfg, controller: str, scenario: str = "both", robust: int = 0, seed: in
     g, g_lo, g_hi, g_names = [], [], [], []
     for s in scen:
         out = perf_map(p, TH, ca.DM(ds.refs(s)))
-        cost = cost + ca.log(ca.sum2(_mix(out, w_xc)) / n_plants)
+        cost = cost + ca.log(ca.sum2(weighted_itae(out, w_xc)) / n_plants)
         if rms_limit is not None:
             g.append(ca.sum2(out[3]) / n_plants), g_lo.append(-ca.inf), g_hi.append(rms_limit)
             g_names.append(f"rms_u {s}")
@@ -461,7 +462,7 @@ def tune(cfg, controller: str, scenario: str = "both", robust: int = 0, seed: in
     best = BestIterate(ny, len(g_names), lambda g: bool(np.all(g <= g_hi_v)), y0, c0)
     best.progress = progress  # progress(k, cost, best_cost) after every IPOPT iteration
     opts["iteration_callback"] = best
-    objective = _GuardedObjective(ca.Function("tune_cost", [y], [cost, rho_y]),
+    objective = GuardedObjective(ca.Function("tune_cost", [y], [cost, rho_y]),
                                   ca.Function("tune_grad", [y], [ca.gradient(cost, y)]), ny, rho_max)
     solver = ca.nlpsol("lfjc_tune", "ipopt", {"x": y, "f": objective(y), "g": G}, opts)
     sol = solver(x0=y0, lbx=y_lo, ubx=y_hi, lbg=g_lo, ubg=g_hi)
