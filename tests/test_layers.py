@@ -25,7 +25,7 @@ LAYERS = [
     ("codegen", ["lfjc.codegen.*"]),
     ("io", ["lfjc.io.*", "lfjc.hardware.*"]),
     ("studies", ["lfjc.studies.*"]),
-    ("cli", ["lfjc.cli"]),
+    ("cli", ["lfjc.cli.*"]),
 ]
 # Siblings that must not see each other: generated C comes from the laws, not the simulator.
 FORBIDDEN = [("codegen", "simulation")]
