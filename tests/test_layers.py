@@ -24,6 +24,7 @@ LAYERS = [
     ("simulation", ["lfjc.sim.*"]),
     ("codegen", ["lfjc.codegen.*"]),
     ("io", ["lfjc.io.*", "lfjc.hardware.*"]),
+    ("analysis", ["lfjc.analysis.*"]),
     ("studies", ["lfjc.studies.*"]),
     ("cli", ["lfjc.cli.*"]),
 ]

@@ -432,7 +432,7 @@ def run_study(cfg, quick: bool = False, overlay=None, progress=None) -> tuple[di
 def variant_margins(variants) -> dict:
     """:func:`lfjc.studies.margins.analyze` of each AGDI variant's loop (linearized at rest, the
     adaptive gains at their initial values) on the ideal and the rig sensor path, no delay."""
-    from lfjc.studies.margins import analyze
+    from lfjc.analysis.margins import analyze
     out = {}
     for v in variants:
         if v.key not in ADAPTIVE:
@@ -754,7 +754,7 @@ def risen_margins(cfg, law: str, gains: dict, alive: dict, sensor: str = "rig", 
     law: C = |u_eq| C_hat + eta with u_eq = 0 at rest, i.e. eta; Plestan law: K = K_floor); "risen"
     puts C at its peak under the 1 N cart pulse (``alive[side]["C_peak"]``): eta = C_peak (paper;
     C_hat then does not enter), K_floor = C_peak (Plestan)."""
-    from lfjc.studies.margins import analyze
+    from lfjc.analysis.margins import analyze
 
     def one(c):
         return _margin_summary(analyze(c, "agdi", sensor, delay, exact_delay=False))

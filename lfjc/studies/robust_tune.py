@@ -65,8 +65,9 @@ import numpy as np
 from lfjc.derive import build_controller
 from lfjc.derive.cards import CARDS
 from lfjc.sim.diffsim import DiffSim
-from lfjc.studies.margins import (TARGET_MODULUS_MARGIN, ControllerModel, series_loop, controller_linearization,
-                                  delayed_plant_matrices, frequency_response, plant_sensor_series, sensor_matrices)
+from lfjc.analysis.loop import (ControllerModel, controller_linearization, delayed_plant_matrices, frequency_response,
+                                plant_sensor_series, sensor_matrices, series_loop)
+from lfjc.analysis.margins import TARGET_MODULUS_MARGIN
 from lfjc.model import PARAM_NAMES, param_vector
 from lfjc.studies.tune import (ACCEPTABLE_OBJ_CHANGE, ACCEPTABLE_TOL, BestIterate, TuneError, GuardedObjective,
                                weighted_itae, comment_safe, lqr_gain_expr, sample_plants, worst_margins)

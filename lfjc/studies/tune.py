@@ -638,7 +638,8 @@ def plant_configs(cfg, n: int, seed: int = 0) -> list:
 def plant_margins(cfg, controller: str, plants: list, sensor: str = "rig", delay: float = 1.0) -> list:
     """:func:`lfjc.studies.margins.margins` of the loop of the controller built on ``cfg``
     around each plant config of ``plants`` (``sensor`` path, ``delay`` samples), in order."""
-    from lfjc.studies.margins import build_loop, margins
+    from lfjc.analysis.loop import build_loop
+    from lfjc.analysis.margins import margins
     law = build_controller(controller, cfg)
     return [margins(build_loop(pc, law, sensor, delay)) for pc in plants]
 
@@ -646,7 +647,7 @@ def plant_margins(cfg, controller: str, plants: list, sensor: str = "rig", delay
 def worst_of(per_plant: list) -> dict:
     """The worst value of each margin over ``per_plant`` (dicts of
     :func:`lfjc.studies.margins.margins`) and whether every target holds on every plant."""
-    from lfjc.studies.margins import TARGET_DELAY_MARGIN, TARGET_GAIN_MARGIN_DB, TARGET_MODULUS_MARGIN
+    from lfjc.analysis.margins import TARGET_DELAY_MARGIN, TARGET_GAIN_MARGIN_DB, TARGET_MODULUS_MARGIN
     worst = {"stable": True, "spectral_radius": 0.0, "delay_margin_samples": math.inf,
              "gain_margin_up_db": math.inf, "gain_margin_down_db": math.inf, "modulus_margin": math.inf,
              "gain_crossover_hz": 0.0}
@@ -767,7 +768,7 @@ class MarginCheck:
     @property
     def misses(self) -> list:
         """One phrase per missed target: the target, the worst value, the plant where it is."""
-        from lfjc.studies.margins import TARGET_DELAY_MARGIN, TARGET_GAIN_MARGIN_DB, TARGET_MODULUS_MARGIN
+        from lfjc.analysis.margins import TARGET_DELAY_MARGIN, TARGET_GAIN_MARGIN_DB, TARGET_MODULUS_MARGIN
         w, out = self.worst, []
         if not w["stable"]:
             out.append(f"closed loop unstable, spectral radius {w['spectral_radius']:.6g} >= 1 "
@@ -791,7 +792,7 @@ class MarginCheck:
 
     def table(self) -> list:
         """The margins as lines of text: nominal plant, worst plant, targets, verdict."""
-        from lfjc.studies.margins import TARGET_DELAY_MARGIN, TARGET_GAIN_MARGIN_DB, TARGET_MODULUS_MARGIN
+        from lfjc.analysis.margins import TARGET_DELAY_MARGIN, TARGET_GAIN_MARGIN_DB, TARGET_MODULUS_MARGIN
         n = self.plants + 1
         box = f" of the +-20 % box (seed {self.seed})" if self.plants else ""
         loop = (f"rig loop (encoder positions, velocity filter {self.cutoff_hz:g} Hz)" if self.sensor == "rig"
@@ -827,7 +828,7 @@ class MarginCheck:
     def to_json(self) -> dict:
         def finite(d):  # unbounded margins as null, the convention of `lfjc margins --json`
             return {k: (None if isinstance(v, float) and math.isinf(v) else v) for k, v in d.items()}
-        from lfjc.studies.margins import TARGET_DELAY_MARGIN, TARGET_GAIN_MARGIN_DB, TARGET_MODULUS_MARGIN
+        from lfjc.analysis.margins import TARGET_DELAY_MARGIN, TARGET_GAIN_MARGIN_DB, TARGET_MODULUS_MARGIN
         return {"sensor": self.sensor, "delay_samples": self.delay, "T_s": self.T_s, "plants": self.plants + 1,
                 "seed": self.seed, "nominal": finite(self.nominal), "worst": finite(self.worst), "met": self.met,
                 "misses": self.misses,
