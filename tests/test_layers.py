@@ -25,6 +25,7 @@ LAYERS = [
     ("codegen", ["lfjc.codegen.*"]),
     ("io", ["lfjc.io.*", "lfjc.hardware.*"]),
     ("analysis", ["lfjc.analysis.*"]),
+    ("tuning", ["lfjc.tuning.*"]),
     ("studies", ["lfjc.studies.*"]),
     ("cli", ["lfjc.cli.*"]),
 ]

@@ -10,7 +10,8 @@ from lfjc.cli import main
 from lfjc.core.config import load_config, parse_config
 from lfjc.derive import build_controller
 from lfjc.model import PARAM_NAMES, param_vector
-from lfjc.studies.tune import UNCERTAIN_PARAMS, UNCERTAINTY, TuneError, sample_plants, tune
+from lfjc.sim.twin import UNCERTAINTY
+from lfjc.studies.tune import UNCERTAIN_PARAMS, TuneError, sample_plants, tune
 
 SHORT = "0.6"
 

@@ -69,8 +69,10 @@ from lfjc.analysis.loop import (ControllerModel, controller_linearization, delay
                                 plant_sensor_series, sensor_matrices, series_loop)
 from lfjc.analysis.margins import TARGET_MODULUS_MARGIN
 from lfjc.model import PARAM_NAMES, param_vector
-from lfjc.studies.tune import (ACCEPTABLE_OBJ_CHANGE, ACCEPTABLE_TOL, BestIterate, TuneError, GuardedObjective,
-                               weighted_itae, comment_safe, lqr_gain_expr, sample_plants, worst_margins)
+from lfjc.tuning.check import comment_safe
+from lfjc.tuning.margin_search import worst_margins
+from lfjc.tuning.parameterization import ACCEPTABLE_OBJ_CHANGE, ACCEPTABLE_TOL, TuneError, lqr_gain_expr, sample_plants
+from lfjc.tuning.tuner import BestIterate, GuardedObjective, weighted_itae
 
 CONTROLLERS = tuple(c.name for c in CARDS if c.robust_shape is not None)   # lfjc.derive.cards
 MARGIN_SENSOR = "rig"

@@ -22,7 +22,8 @@ import numpy as np
 from lfjc.derive import build_controller
 from lfjc.sim.diffsim import DiffSim
 from lfjc.model import PARAM_NAMES
-from lfjc.studies.tune import UNCERTAIN_PARAMS, UNCERTAINTY
+from lfjc.sim.twin import UNCERTAINTY
+from lfjc.tuning.parameterization import UNCERTAIN_PARAMS
 
 
 @dataclass
