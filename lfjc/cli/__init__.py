@@ -1,7 +1,7 @@
 """The ``lfjc`` command line.
 
 Every subcommand is a function ``cmd_<name>(args) -> int`` in the module of its family of
-commands, which also adds its subparser (``register``): :mod:`lfjc.cli.sim` (simulate, analyze,
+commands, which also adds its subparser (its ``PARSERS`` table): :mod:`lfjc.cli.sim` (simulate, analyze,
 demo and the studies), :mod:`lfjc.cli.codegen` (init, build, codegen, export),
 :mod:`lfjc.cli.hardware` (run, rig, flash, pil) and :mod:`lfjc.cli.tuning` (tune, identify,
 margins); what they share is in :mod:`lfjc.cli.common`. :func:`build_parser` registers them
@@ -40,7 +40,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="print the lfjc and CasADi versions and exit")
     sub = ap.add_subparsers(dest="command", required=True, parser_class=_Parser)
     for name, family in COMMANDS:
-        family.register(sub, name)
+        family.PARSERS[name](sub)
     return ap
 
 

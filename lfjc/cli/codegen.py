@@ -226,16 +226,12 @@ def _parser_export(sub) -> None:
     ex.set_defaults(func=cmd_export)
 
 
-_PARSERS = {
+# Each command of this family and the function that adds its subparser (lfjc.cli.build_parser
+# calls them in the order `lfjc --help` lists the commands).
+PARSERS = {
     "init": _parser_init,
     "build": _parser_build,
     "codegen": _parser_codegen,
     "export": _parser_export,
 }
 
-
-def register(sub, name: str) -> None:
-    """Add the subcommand ``name`` of this family to ``sub`` (the subparsers of
-    :func:`lfjc.cli.build_parser`, which calls it once per command in the order ``lfjc --help``
-    lists them)."""
-    _PARSERS[name](sub)

@@ -427,16 +427,12 @@ def _parser_pil(sub) -> None:
     pl.set_defaults(func=cmd_pil)
 
 
-_PARSERS = {
+# Each command of this family and the function that adds its subparser (lfjc.cli.build_parser
+# calls them in the order `lfjc --help` lists the commands).
+PARSERS = {
     "run": _parser_run,
     "rig": _parser_rig,
     "flash": _parser_flash,
     "pil": _parser_pil,
 }
 
-
-def register(sub, name: str) -> None:
-    """Add the subcommand ``name`` of this family to ``sub`` (the subparsers of
-    :func:`lfjc.cli.build_parser`, which calls it once per command in the order ``lfjc --help``
-    lists them)."""
-    _PARSERS[name](sub)

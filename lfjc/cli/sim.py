@@ -397,7 +397,9 @@ def _parser_compare(sub) -> None:
     c.set_defaults(func=cmd_compare)
 
 
-_PARSERS = {
+# Each command of this family and the function that adds its subparser (lfjc.cli.build_parser
+# calls them in the order `lfjc --help` lists the commands).
+PARSERS = {
     "simulate": _parser_simulate,
     "analyze": _parser_analyze,
     "demo": _parser_demo,
@@ -410,9 +412,3 @@ _PARSERS = {
     "compare": _parser_compare,
 }
 
-
-def register(sub, name: str) -> None:
-    """Add the subcommand ``name`` of this family to ``sub`` (the subparsers of
-    :func:`lfjc.cli.build_parser`, which calls it once per command in the order ``lfjc --help``
-    lists them)."""
-    _PARSERS[name](sub)

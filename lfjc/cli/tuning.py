@@ -472,15 +472,11 @@ def _parser_margins(sub) -> None:
     mg.set_defaults(func=cmd_margins)
 
 
-_PARSERS = {
+# Each command of this family and the function that adds its subparser (lfjc.cli.build_parser
+# calls them in the order `lfjc --help` lists the commands).
+PARSERS = {
     "tune": _parser_tune,
     "identify": _parser_identify,
     "margins": _parser_margins,
 }
 
-
-def register(sub, name: str) -> None:
-    """Add the subcommand ``name`` of this family to ``sub`` (the subparsers of
-    :func:`lfjc.cli.build_parser`, which calls it once per command in the order ``lfjc --help``
-    lists them)."""
-    _PARSERS[name](sub)

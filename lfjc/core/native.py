@@ -20,14 +20,15 @@ import ctypes
 import hashlib
 import os
 import shutil
-import stat
 import subprocess
 import tempfile
 from pathlib import Path
-
-
+from typing import TYPE_CHECKING
 
 from lfjc.core.trust import TrustError, untrusted
+
+if TYPE_CHECKING:
+    import casadi as ca
 
 
 class CacheError(TrustError):
@@ -158,24 +159,13 @@ def compile_function(fn: ca.Function, also=(), suffix: str = "") -> Path:
         cg.generate(tmp + os.sep)
         src = Path(tmp, f"{name}.c").read_text()
     key = hashlib.sha256((src + ca.__version__ + " ".join(CFLAGS)).encode()).hexdigest()[:20]
-    d = private_dir(cache_dir())
-    stem = f"{name}{suffix}_{key}"
-    so = d / f"{stem}.so"
-    if verified(so):
-        return so
-    # Two processes that need the same library (two simulations started at once, the test
-    # suite's workers) compile it once: the second waits for the first's lock and finds it.
-    with file_lock(d / f".{stem}.lock"):
-        if not verified(so):
-            # Compiled in a private temporary folder under a fixed relative name, so the
-            # library's bytes (its FILE symbol included) do not depend on the process.
-            with _notice(f"compiling {name} (once: it is cached in {d})"), \
-                    tempfile.TemporaryDirectory(dir=d, prefix=".build-") as work:
-                Path(work, f"{stem}.c").write_text(src)
-                subprocess.run([_compiler(), *CFLAGS, "-fPIC", "-shared", f"{stem}.c", "-o", "lib.so",
-                                "-lm"], check=True, capture_output=True, cwd=work)
-                store(Path(work, "lib.so"), so)
-    return so
+
+    def build(work: Path, stem: str) -> None:
+        Path(work, f"{stem}.c").write_text(src)
+        subprocess.run([_compiler(), *CFLAGS, "-fPIC", "-shared", f"{stem}.c", "-o", "lib.so", "-lm"], check=True,
+                       capture_output=True, cwd=work)
+
+    return _cached_library(name, f"{name}{suffix}_{key}", build)
 
 
 def compile_sources(name: str, sources, include_dirs=(), cflags=CFLAGS) -> Path:
@@ -186,23 +176,34 @@ def compile_sources(name: str, sources, include_dirs=(), cflags=CFLAGS) -> Path:
     for f in [*map(Path, sources), *sorted(p for d in include_dirs for p in Path(d).glob("*.h"))]:
         h.update(f.name.encode() + b"\0" + f.read_bytes() + b"\0")
     h.update(" ".join(cflags).encode())
+
+    def build(work: Path, stem: str) -> None:
+        cc = _compiler()
+        if cc is None:
+            raise FileNotFoundError("no host C compiler (gcc)")
+        p = subprocess.run([cc, *cflags, "-fPIC", "-shared", *(f"-I{i}" for i in include_dirs), *map(str, sources),
+                            "-o", "lib.so", "-lm"], capture_output=True, text=True, cwd=work)
+        if p.returncode != 0:
+            raise RuntimeError(f"compiling {name} failed: {p.stderr.strip()[:200]}")
+
+    return _cached_library(name, f"{name}_{h.hexdigest()[:20]}", build)
+
+
+def _cached_library(name: str, stem: str, build) -> Path:
+    """``<cache>/<stem>.so``, verified; built first if missing by ``build(work, stem)``, which
+    leaves ``lib.so`` in the private temporary folder ``work``. Two processes that need the
+    same library (two simulations started at once, the test suite's workers) build it once:
+    the second waits for the first's lock and finds it. Built under a fixed relative name, so
+    the library's bytes (its FILE symbol included) do not depend on the process."""
     d = private_dir(cache_dir())
-    stem = f"{name}_{h.hexdigest()[:20]}"
     so = d / f"{stem}.so"
     if verified(so):
         return so
     with file_lock(d / f".{stem}.lock"):
         if not verified(so):
-            cc = _compiler()
-            if cc is None:
-                raise FileNotFoundError("no host C compiler (gcc)")
             with _notice(f"compiling {name} (once: it is cached in {d})"), \
                     tempfile.TemporaryDirectory(dir=d, prefix=".build-") as work:
-                p = subprocess.run([cc, *cflags, "-fPIC", "-shared", *(f"-I{i}" for i in include_dirs),
-                                    *map(str, sources), "-o", "lib.so", "-lm"], capture_output=True, text=True,
-                                   cwd=work)
-                if p.returncode != 0:
-                    raise RuntimeError(f"compiling {name} failed: {p.stderr.strip()[:200]}")
+                build(Path(work), stem)
                 store(Path(work, "lib.so"), so)
     return so
 
