@@ -192,7 +192,7 @@ def test_alive_search_small_run_structure(cfg):
 
 def test_search_cli_bad_box_is_an_error(tmp_path):
     out = tmp_path / "s.json"
-    r = subprocess.run([sys.executable, "-m", "lfjc.studies.ablation", "--out", str(out), "--box", "nope=1:2"],
+    r = subprocess.run([sys.executable, "-m", "lfjc.cli", "search", "alive", "--out", str(out), "--box", "nope=1:2"],
                        capture_output=True, text=True)
     assert r.returncode == 2 and not out.exists()
     assert r.stderr.startswith("lfjc: error: --box nope=1:2") and r.stderr.count("\n") == 1

@@ -137,3 +137,15 @@ def test_every_drawing_command_takes_dpi(cmd):
 def test_bad_dpi_is_one_line(value):
     p = lfjc("analyze", "x.csv", "--dpi", value)
     assert p.returncode == 2 and len(p.stderr.splitlines()) == 1 and "--dpi" in p.stderr, p.stderr
+
+
+@pytest.mark.slow
+def test_search_agdi_prints_the_sections_and_the_older_spelling_runs_the_same_command():
+    args = ["--samples1", "2", "--samples2", "2", "--refine1", "0", "--refine2", "0"]
+    new = lfjc("search", "agdi", *args)
+    assert new.returncode == 0, new.stderr
+    assert '\n[two_loop]\ndamping = "critical"\n' in new.stdout and "\n[agdi]\n" in new.stdout
+    old = subprocess.run([sys.executable, "-m", "lfjc.studies.agdi_tuning", *args], capture_output=True, text=True)
+    assert (old.returncode, old.stdout) == (0, new.stdout)
+    bad = lfjc("search", "agdi", "--samples1", "0")
+    assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "--samples1" in bad.stderr

@@ -75,8 +75,8 @@ def test_images_fit_the_board_and_start_in_flash(build):
 
 @pytest.mark.slow
 def test_one_reference_period_at_1khz_zero_missed_and_host_harness_itae(build, host_single, tmp_path, capsys):
-    """5 s (one period of the 0.2 Hz square) in the emulation; `python -m lfjc.hardware.board
-    report` runs 10 s of each reference for the README's figures."""
+    """5 s (one period of the 0.2 Hz square) in the emulation; `lfjc report board` runs 10 s of
+    each reference for the README's figures."""
     log = tmp_path / "board.csv"
     with _emulation(build) as emu:
         rc = main(["run", "--daq", "serial", "--port", emu.port, "--controller", "agdi", "--reference", "square",

@@ -4,7 +4,7 @@ Every subcommand is a function ``cmd_<name>(args) -> int`` in the module of its 
 commands, which also adds its subparser (its ``PARSERS`` table): :mod:`lfjc.cli.sim` (simulate, analyze,
 demo and the studies), :mod:`lfjc.cli.codegen` (init, build, codegen, export),
 :mod:`lfjc.cli.hardware` (run, rig, flash, pil) and :mod:`lfjc.cli.tuning` (tune, identify,
-margins); what they share is in :mod:`lfjc.cli.common`. :func:`build_parser` registers them
+margins), :mod:`lfjc.cli.reports` (report, search); what they share is in :mod:`lfjc.cli.common`. :func:`build_parser` registers them
 in the order ``lfjc --help`` lists them.
 Bad input (arguments, config files, logs) ends with one line ``lfjc: error: ...`` on stderr,
 exit code 2, and nothing written."""
@@ -14,7 +14,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from lfjc.cli import codegen, hardware, sim, tuning
+from lfjc.cli import codegen, hardware, reports, sim, tuning
 from lfjc.cli.codegen import _owned_tree, _refuse_replacing, cmd_init  # noqa: F401 (the package's names)
 from lfjc.cli.common import _DEPRECATED, MAX_DURATION_S, UsageError, _check_duration, _Parser  # noqa: F401
 
@@ -24,7 +24,8 @@ COMMANDS = (("init", codegen), ("simulate", sim), ("analyze", sim), ("build", co
             ("rig", hardware), ("demo", sim), ("codegen", codegen), ("export", codegen),
             ("paper-conditions", sim), ("ablation", sim), ("sensitivity", sim), ("tune", tuning),
             ("tuned-compare", sim), ("identify", tuning), ("montecarlo", sim), ("twin-compare", sim),
-            ("compare", sim), ("flash", hardware), ("pil", hardware), ("margins", tuning))
+            ("compare", sim), ("flash", hardware), ("pil", hardware), ("margins", tuning), ("report", reports),
+            ("search", reports))
 
 
 def _version_text() -> str:

@@ -8,7 +8,7 @@ CSV and sidecar of the host harness (``firmware_harness/src/runlog.c``).
 
 Emulation (QEMU 7.2 ``netduinoplus2``): the image ``lfjc_stm32f4_emu.elf`` replaces the
 encoders and the DAC by frames on USART3 to :func:`serve_cart` (a separate process:
-``python -m lfjc.hardware.board cart``), which steps the generated single-precision plant
+``cart_main`` in a process of its own), which steps the generated single-precision plant
 (``generated_c/single/lfjc_plant.c`` compiled with the host's C compiler) and answers the
 encoder counts. QEMU runs with ``-icount shift=0,sleep=off``: virtual time advances 1 ns
 per instruction and jumps to the next timer event while the core sleeps, so the loop's
@@ -848,12 +848,13 @@ class Emulation:
                  "-chardev", f"pipe,id=cart,path={d / 'cart'}", "-serial", "chardev:cart",
                  "-icount", f"shift={icount_shift},align=off,sleep=off", "-kernel", str(Path(elf).resolve())],
                 cwd=d, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=self._stderr)
+            spec = {"path": str(d / "cart"), "record": str(self.record),
+                    "generated_dir": str(Path(generated_dir or GENERATED_DIR)),
+                    "build_dir": str(Path(build_dir or BUILD_DIR)), "mute_at": int(mute_at), "nan_at": int(nan_at),
+                    "estop_at": int(estop_at), "offset_at": int(offset_at), "offset_v": float(offset_v)}
             self.cart = subprocess.Popen(
-                [sys.executable, "-m", "lfjc.hardware.board", "cart", str(d / "cart"), str(self.record),
-                 "--generated", str(Path(generated_dir or GENERATED_DIR)), "--build", str(Path(build_dir or BUILD_DIR)),
-                 "--mute-at", str(mute_at), "--nan-at", str(nan_at), "--estop-at", str(estop_at),
-                 "--offset-at", str(offset_at), "--offset-v", repr(float(offset_v))],
-                stdin=subprocess.DEVNULL, stdout=subprocess.PIPE)
+                [sys.executable, "-c", "import sys; from lfjc.hardware.board import cart_main; sys.exit(cart_main())"],
+                env={**os.environ, CART_SPEC_ENV: json.dumps(spec)}, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE)
             # The FIFO's capacity must be set before the image writes to it.
             ready, _, _ = select.select([self.cart.stdout], [], [], 60.0)
             if not ready or self.cart.stdout.readline().strip() != b"ready":
@@ -948,41 +949,24 @@ def report(duration: float = 10.0, build_dir: Path | None = None) -> str:
     return "\n".join(lines + [""] + itaes)
 
 
-def main(argv=None) -> int:
-    import argparse
+CART_SPEC_ENV = "LFJC_CART_SPEC"
 
-    ap = argparse.ArgumentParser(prog="python -m lfjc.hardware.board")
-    sub = ap.add_subparsers(dest="cmd", required=True)
-    c = sub.add_parser("cart", help="the virtual cart on an emulation's cart link")
-    c.add_argument("path", help="the FIFO pair PATH.in, PATH.out of QEMU's pipe chardev")
-    c.add_argument("record")
-    c.add_argument("--generated")
-    c.add_argument("--build")
-    c.add_argument("--mute-at", type=int, default=-1)
-    c.add_argument("--nan-at", type=int, default=-1)
-    c.add_argument("--estop-at", type=int, default=-1)
-    c.add_argument("--offset-at", type=int, default=-1)
-    c.add_argument("--offset-v", type=float, default=0.0)
-    r = sub.add_parser("report", help="image sizes and the emulated run's timing (README numbers)")
-    r.add_argument("--duration", type=float, default=10.0)
-    a = ap.parse_args(argv)
-    if a.cmd == "report":
-        try:
-            print(report(a.duration))
-        except BoardError as exc:
-            print(f"python -m lfjc.hardware.board: error: {exc}", file=sys.stderr)
-            return 1
-        return 0
+
+def cart_main() -> int:
+    """The virtual cart process of :class:`Emulation` (``python -c``): its settings come as JSON
+    in ``LFJC_CART_SPEC`` (the keyword arguments of :func:`serve_cart`, paths as strings)."""
+    spec = json.loads(os.environ[CART_SPEC_ENV])
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
     try:
-        serve_cart(a.path, Path(a.record), a.generated and Path(a.generated), a.build and Path(a.build),
-                   a.mute_at, a.nan_at, ready=lambda: print("ready", flush=True), estop_at=a.estop_at,
-                   offset_at=a.offset_at, offset_v=a.offset_v)
+        serve_cart(spec.pop("path"), Path(spec.pop("record")), Path(spec.pop("generated_dir")),
+                   Path(spec.pop("build_dir")), ready=lambda: print("ready", flush=True), **spec)
     except (BoardError, OSError) as exc:
         print(f"lfjc.hardware.board cart: {exc}", file=sys.stderr)
         return 1
     return 0
 
 
-if __name__ == "__main__":
-    sys.exit(main())
+if __name__ == "__main__":  # the older spelling of `lfjc report board`: the command line parses the arguments
+    import os
+    import sys
+    os.execv(sys.executable, [sys.executable, "-m", "lfjc.cli", "report", "board", *sys.argv[1:]])

@@ -34,7 +34,7 @@ samples at each bound (:func:`bound_share`). Results go to ``results.json`` and 
 with figures, written atomically. The report also gives each AGDI variant's margins in the rig
 loop with one sample of delay at rest and with its adaptive gain risen (:func:`risen_margins`).
 
-``python -m lfjc.studies.ablation --out FILE [--samples N --keep K --refine R --seed S --box KEY=LO:HI]``
+``lfjc search alive --out FILE [--samples N --keep K --refine R --seed S --box KEY=LO:HI]``
 runs :func:`alive_search`, the bounded search for ``[agdi]`` gains with an alive adaptive term
 (docs/claims.md, "Shipped defaults with a live adaptive term").
 """
@@ -688,7 +688,7 @@ def _save(fig, path, dpi):
     return path
 
 
-def _json_default(o):
+def json_default(o):
     if isinstance(o, (np.floating, np.integer)):
         return o.item()
     if isinstance(o, np.bool_):
@@ -702,7 +702,7 @@ def write_study(cfg, out_dir, quick: bool = False, overlay=None, fmt_ext: str = 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     plot_figures(res, traces, out, fmt_ext, dpi)
-    write_text_atomic(out / "results.json", json.dumps(res, indent=2, default=_json_default) + "\n")
+    write_text_atomic(out / "results.json", json.dumps(res, indent=2, default=json_default) + "\n")
     write_text_atomic(out / "report.md", render_report(res, fmt_ext))
     return res
 
@@ -881,53 +881,10 @@ def alive_search(cfg, samples: int = 60, seed: int = 0, keep: int = 4, refine: i
     return out
 
 
-def _search_main(argv=None) -> int:
-    import argparse
-    from lfjc.core.config import load_config
-    ap = argparse.ArgumentParser(prog="python -m lfjc.studies.ablation",
-                                 description="random search of [agdi] gains with an alive adaptive term")
-    ap.add_argument("--config")
-    ap.add_argument("--samples", type=int, default=60)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--keep", type=int, default=4)
-    ap.add_argument("--refine", type=int, default=0)
-    ap.add_argument("--box", action="append", default=[], metavar="KEY=LO:HI",
-                    help="replace one range of SEARCH_BOX (both laws)")
-    ap.add_argument("--out", required=True, help="JSON file to write")
-    a = ap.parse_args(argv)
-
-    def fail(msg):
-        import sys
-        print(f"lfjc: error: {msg}", file=sys.stderr)
-        return 2
-    try:
-        cfg = load_config(a.config)
-    except ConfigError as exc:
-        return fail(exc)
-    if min(a.samples, a.keep) < 1 or a.refine < 0:
-        return fail("--samples and --keep must be >= 1, --refine >= 0")
-
-    def progress(law, k, p):
-        al = p["alive"]["i"]
-        print(f"{law} {k:3d} worst {p['worst_ratio']:.4g} inner rise {al['rise']:.4g} back {al['return_s']} "
-              f"C_rise {al['C_rise']:.4g}", flush=True)
-    over = {}
-    for item in a.box:
-        key, _, rng = item.partition("=")
-        lo, _, hi = rng.partition(":")
-        try:
-            over[key] = (float(lo), float(hi))
-        except ValueError:
-            return fail(f"--box {item}: expected KEY=LO:HI")
-        if not 0 < over[key][0] <= over[key][1] or not any(key in b for b in SEARCH_BOX.values()):
-            return fail(f"--box {item}: not a key of the search box, or not 0 < LO <= HI")
-    res = alive_search(cfg, a.samples, a.seed, a.keep, a.refine, progress, over)
-    write_text_atomic(Path(a.out), json.dumps(res, indent=2, default=_json_default) + "\n")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(_search_main())
+if __name__ == "__main__":  # the older spelling of `lfjc search alive`: the command line parses the arguments
+    import os
+    import sys
+    os.execv(sys.executable, [sys.executable, "-m", "lfjc.cli", "search", "alive", *sys.argv[1:]])
 
 
 __all__ = ["chattering", "bound_share", "run_study", "write_study", "render_report", "targets",

@@ -25,13 +25,12 @@ random search over :data:`STAGE2_BOX` for the robust term and the adaptation, wi
 "robust term off" point (``eta = 0``, ``C_hat = 0``, no adaptation, i.e. GDI) among the
 candidates.
 
-Run ``python -m lfjc.studies.agdi_tuning [--samples1 N] [--samples2 N]``; it prints the
+Run ``lfjc search agdi [--samples1 N] [--samples2 N]``; it prints the
 winning gains as TOML lines and the objective values.
 """
 
 from __future__ import annotations
 
-import argparse
 import time
 
 import numpy as np
@@ -243,33 +242,16 @@ def tune(cfg, samples1=600, samples2=300, refine1=400, refine2=200, log=print):
     return gdi, best_a, summary
 
 
-def main(argv=None):
-    from lfjc.core.config import load_config
-
-    ap = argparse.ArgumentParser(prog="python -m lfjc.studies.agdi_tuning")
-    ap.add_argument("--config")
-    ap.add_argument("--samples1", type=int, default=600)
-    ap.add_argument("--samples2", type=int, default=300)
-    ap.add_argument("--refine1", type=int, default=400)
-    ap.add_argument("--refine2", type=int, default=200)
-    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                    help="structural [two_loop] choice to tune under, e.g. cart_row_reference=raw")
-    a = ap.parse_args(argv)
-    cfg = load_config(a.config)
-    for item in a.set:
-        key, _, value = item.partition("=")
-        cfg = cfg.replace("two_loop", **{key: value})
-    gdi, agdi, summary = tune(cfg, a.samples1, a.samples2, a.refine1, a.refine2)
-    print("[two_loop]")
-    print('damping = "critical"')
-    for n, v in gdi.items():
-        if n not in TwoLoopGains.DERIVED["critical"]:  # c2, c4: computed by the config
-            print(f"{n} = {v:.6g}")
-    print("[agdi]")
-    for n, v in agdi.items():
-        print(f"{n} = {v:.6g}")
-    print(summary)
+def gains_toml(gdi: dict, agdi: dict) -> str:
+    """The [two_loop] and [agdi] sections of the gains :func:`tune` returns (c2, c4 left to the
+    config: critical damping)."""
+    lines = ["[two_loop]", 'damping = "critical"']
+    lines += [f"{n} = {v:.6g}" for n, v in gdi.items() if n not in TwoLoopGains.DERIVED["critical"]]
+    lines += ["[agdi]", *(f"{n} = {v:.6g}" for n, v in agdi.items())]
+    return "\n".join(lines) + "\n"
 
 
-if __name__ == "__main__":
-    main()
+if __name__ == "__main__":  # the older spelling of `lfjc search agdi`: the command line parses the arguments
+    import os
+    import sys
+    os.execv(sys.executable, [sys.executable, "-m", "lfjc.cli", "search", "agdi", *sys.argv[1:]])

@@ -388,18 +388,7 @@ def report(cfg, duration: float, build_dir: Path | None = None, generated_dir: P
     return "\n".join(rows)
 
 
-if __name__ == "__main__":
-    import argparse
-
-    from lfjc.core.config import load_config
-
-    ap = argparse.ArgumentParser(prog="python -m lfjc.studies.pil", description="PIL sizes, instruction counts, checks")
-    ap.add_argument("--duration", type=float, default=10.0, help="s per run (default 10)")
-    ap.add_argument("--config", help="TOML config (default configs/lfjc_default.toml)")
-    ap.add_argument("--generated", help="generated tree (default generated_c/)")
-    ap.add_argument("--build", help="image directory (default build/mcu/)")
-    a = ap.parse_args()
-    try:
-        print(report(load_config(a.config), a.duration, a.build, a.generated))
-    except PilError as exc:
-        raise SystemExit(f"python -m lfjc.studies.pil: error: {exc}") from None
+if __name__ == "__main__":  # the older spelling of `lfjc report pil`: the command line parses the arguments
+    import os
+    import sys
+    os.execv(sys.executable, [sys.executable, "-m", "lfjc.cli", "report", "pil", *sys.argv[1:]])
