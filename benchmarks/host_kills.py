@@ -62,7 +62,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if smoke:
         args.kills = 2
-    from lfjc.hardware import board
+    from lfjc.hardware import board, emulation
     why = board.missing_tools(board.TOOLS)
     if why:
         print(f"host_kills: {why}", file=sys.stderr)
@@ -70,7 +70,7 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory(prefix="lfjc-kills-") as tmp:
         build = Path(args.build) if args.build else board.build_images(Path(tmp) / "stm32f4", board.GENERATED_DIR)
         results = []
-        with board.Emulation(build / f"{board.EMU_IMAGE}.elf", build_dir=build) as emu:
+        with emulation.Emulation(build / f"{board.EMU_IMAGE}.elf", build_dir=build) as emu:
             for _ in range(args.kills):
                 results.append(one_kill(board, emu))
             emu.stop()

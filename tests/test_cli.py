@@ -146,6 +146,7 @@ def test_search_agdi_prints_the_sections_and_the_older_spelling_runs_the_same_co
     assert new.returncode == 0, new.stderr
     assert '\n[two_loop]\ndamping = "critical"\n' in new.stdout and "\n[agdi]\n" in new.stdout
     old = subprocess.run([sys.executable, "-m", "lfjc.studies.agdi_tuning", *args], capture_output=True, text=True)
-    assert (old.returncode, old.stdout) == (0, new.stdout)
+    sections = lambda out: out[out.index("[two_loop]"):]   # noqa: E731  (the lines before it time the stages)
+    assert old.returncode == 0 and sections(old.stdout) == sections(new.stdout)
     bad = lfjc("search", "agdi", "--samples1", "0")
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "--samples1" in bad.stderr

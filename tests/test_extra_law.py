@@ -82,10 +82,10 @@ def test_the_stm32_runtime_gain_image_reports_and_runs_the_law(generated):
     tmp, env = generated
     script = f"""
 from pathlib import Path
-from lfjc.hardware import board
+from lfjc.hardware import board, emulation
 gen = Path({str(tmp / 'gen')!r})
 b = board.build_images(Path({str(tmp / 'stm')!r}), gen, images=["lfjc_stm32f4_emu_gains"])
-with board.Emulation(b / "lfjc_stm32f4_emu_gains.elf", generated_dir=gen, build_dir=b) as emu:
+with emulation.Emulation(b / "lfjc_stm32f4_emu_gains.elf", generated_dir=gen, build_dir=b) as emu:
     res = board.run_serial(emu.port, "pd", "square", 0.2, 0.02, 300)
 print(",".join(res.hello.controllers), res.end["exit_code"], len(res.rows))
 """

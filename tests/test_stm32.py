@@ -20,7 +20,8 @@ import time
 
 import pytest
 
-from lfjc.hardware import board
+from lfjc.hardware import board, emulation
+from lfjc.hardware.harness import image_size
 from lfjc.cli import main
 from lfjc.hardware.harness import GENERATED_DIR, SOURCE_DIR
 from lfjc.io.logs import read_log
@@ -53,7 +54,7 @@ def host_single(tmp_path_factory):
 
 
 def _emulation(build, image=board.EMU_IMAGE, **kw):
-    return board.Emulation(build / f"{image}.elf", build_dir=build, **kw)
+    return emulation.Emulation(build / f"{image}.elf", build_dir=build, **kw)
 
 
 def _last_write(record):
@@ -65,7 +66,7 @@ def _last_write(record):
 def test_images_fit_the_board_and_start_in_flash(build):
     for name in IMAGES:
         elf = build / f"{name}.elf"
-        size = board.image_size(elf)
+        size = image_size(elf)
         assert size["text"] + size["data"] <= 512 * 1024, (name, size)
         assert size["data"] + size["bss"] <= 128 * 1024 - 16 * 1024, (name, size)
         sp, reset = struct.unpack("<II", (build / f"{name}.bin").read_bytes()[:8])
@@ -121,7 +122,8 @@ def test_stop_command_ends_the_run_at_the_zero_volt_code(build):
 
 _KILLED_HOST = """
 import sys
-from lfjc.hardware import board
+from lfjc.hardware import board, emulation
+from lfjc.hardware.harness import image_size
 def on_row(n):
     if n == 600:   # past 250 rows: the board saw the host's heartbeats
         print("running", flush=True)

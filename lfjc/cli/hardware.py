@@ -171,7 +171,7 @@ def _run_serial(args) -> int:
 
 def cmd_flash(args) -> int:
     from lfjc.cli import _generated_config_sha256
-    from lfjc.hardware import board
+    from lfjc.hardware import board, harness
 
     cfg = _load(args)
     if cfg.sha256 != _generated_config_sha256():
@@ -187,7 +187,7 @@ def cmd_flash(args) -> int:
         raise UsageError(why)
     build = board.build_images()
     elf = build / f"{board.IMAGE}{args.variant}.elf"
-    size = board.image_size(elf)
+    size = harness.image_size(elf)
     print(f"built {elf} (text {size['text']} B, data {size['data']} B, bss {size['bss']} B)")
     cmd = board.openocd_command(elf, args.probe)
     shown = " ".join(f"'{c}'" if " " in c else c for c in cmd)

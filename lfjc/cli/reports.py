@@ -29,7 +29,8 @@ def cmd_report(args) -> int:
             print(f"lfjc report pil: error: {exc}", file=sys.stderr)
             return 1
     else:
-        from lfjc.hardware.board import BoardError, report
+        from lfjc.hardware.board import BoardError
+        from lfjc.hardware.emulation import report
         try:
             text = report(args.duration)
         except BoardError as exc:
