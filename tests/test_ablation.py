@@ -124,10 +124,10 @@ def test_bad_overlay(tmp_path):
     assert not out.exists()
 
 
-# --- the search for an alive adaptive term (lfjc.studies.ablation.alive_search) ---------------------
+# --- the search for an alive adaptive term (lfjc.studies.alive_search) ---------------------
 
 def test_search_gains_resolve_the_resting_gain_and_a_fixed_outer_gain():
-    from lfjc.studies.ablation import SEARCH_BOX, search_gains
+    from lfjc.studies.alive_search import SEARCH_BOX, search_gains
     u = {k: math.sqrt(a * b) for k, (a, b) in SEARCH_BOX["plestan"].items()}
     g = search_gains("plestan", u)
     assert g["plestan_floor_i"] == pytest.approx(u["rest_i"] * u["epsilon_i"])
@@ -177,7 +177,7 @@ def test_alive_overlay_meets_the_targets_its_file_states_and_loses_margin_when_r
 
 @pytest.mark.slow
 def test_alive_search_small_run_structure(cfg):
-    from lfjc.studies.ablation import alive_search
+    from lfjc.studies.alive_search import alive_search
     r = alive_search(cfg, samples=2, seed=0, keep=1, refine=0, box_overrides={"rest_o": (0.01, 0.5)})
     assert set(r["laws"]) == {"paper", "plestan"} and r["box"]["plestan"]["rest_o"] == (0.01, 0.5)
     for law, pts in r["laws"].items():
@@ -196,3 +196,7 @@ def test_search_cli_bad_box_is_an_error(tmp_path):
                        capture_output=True, text=True)
     assert r.returncode == 2 and not out.exists()
     assert r.stderr.startswith("lfjc: error: --box nope=1:2") and r.stderr.count("\n") == 1
+    # the older spelling runs the same command
+    old = subprocess.run([sys.executable, "-m", "lfjc.studies.ablation", "--out", str(out), "--box", "nope=1:2"],
+                         capture_output=True, text=True)
+    assert (old.returncode, old.stderr) == (2, r.stderr) and not out.exists()

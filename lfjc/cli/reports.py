@@ -41,7 +41,7 @@ def cmd_report(args) -> int:
 
 
 def _box_overrides(items) -> dict:
-    from lfjc.studies.ablation import SEARCH_BOX
+    from lfjc.studies.alive_search import SEARCH_BOX
     over = {}
     for item in items:
         key, _, rng = item.partition("=")
@@ -61,7 +61,8 @@ def cmd_search(args) -> int:
         from pathlib import Path
 
         from lfjc.core.atomic import write_text_atomic
-        from lfjc.studies.ablation import alive_search, json_default
+        from lfjc.studies.ablation import json_default
+        from lfjc.studies.alive_search import alive_search
         out = _check_out_path(args.out, suffixes=(".json",))
         over = _box_overrides(args.box)
 
