@@ -10,7 +10,8 @@ import sys
 import numpy as np
 import pytest
 
-from lfjc.studies.ablation import ADAPTIVE, bound_share, chattering, fmt, render_report, targets
+from lfjc.studies.ablation import ADAPTIVE, bound_share, chattering, fmt, targets
+from lfjc.studies.ablation_report import render_report
 
 
 def test_chattering_total_variation_of_a_sine():

@@ -61,7 +61,7 @@ def cmd_search(args) -> int:
         from pathlib import Path
 
         from lfjc.core.atomic import write_text_atomic
-        from lfjc.studies.ablation import json_default
+        from lfjc.studies.ablation_report import json_default
         from lfjc.studies.alive_search import alive_search
         out = _check_out_path(args.out, suffixes=(".json",))
         over = _box_overrides(args.box)

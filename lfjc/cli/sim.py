@@ -82,7 +82,7 @@ def cmd_paper_conditions(args) -> int:
 
 
 def cmd_ablation(args) -> int:
-    from lfjc.studies.ablation import write_study
+    from lfjc.studies.ablation_report import write_study
 
     cfg = _load(args)
     out = _check_out_dir(args.out)
