@@ -273,3 +273,14 @@ def test_lqr_design_is_a_checked_choice(default_text):
     with pytest.raises(ConfigError, match=r'design = "delay": needs discrete = true'):
         parse_config(text, "c.toml")
     assert parse_config(text.replace('design = "delay"', 'design = "state"', 1), "c.toml").lqr.design == "state"
+
+
+def test_every_section_is_a_typed_attribute_of_the_config(cfg):
+    import typing
+
+    from lfjc.core.config import SECTIONS, Config
+    props = {n for n in dir(Config) if isinstance(getattr(Config, n), property)}
+    assert props == set(SECTIONS)
+    for name, cls in SECTIONS.items():
+        assert typing.get_type_hints(getattr(Config, name).fget)["return"] is cls, name
+        assert isinstance(getattr(cfg, name), cls)
