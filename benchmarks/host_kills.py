@@ -13,7 +13,6 @@ with the 0 V code, at most ``host_timeout_ms`` of samples after the last byte of
 from __future__ import annotations
 
 import argparse
-import signal
 import subprocess
 import sys
 import tempfile
@@ -31,24 +30,12 @@ board.run_serial(sys.argv[1], "lqr", "sine", 0.5, 0.02, 1000000, on_row=on_row)
 """
 
 
-def one_kill(board, emu) -> dict:
+def one_kill(board, emulation, emu) -> dict:
     host = subprocess.Popen([sys.executable, "-c", HOST, emu.port], stdout=subprocess.PIPE)
     try:
-        if host.stdout.readline() != b"running\n":
-            raise SystemExit("the host did not start its run")
-    finally:
-        host.send_signal(signal.SIGKILL)
-        host.wait()
-        host.stdout.close()
-    with board.Link(emu.port) as link:
-        f = link.frame(30.0)
-        while f is not None and f[0] != "E":
-            f = link.frame(30.0)
-        if f is None:
-            raise SystemExit("no end frame after the host died")
-        e = board.end_frame(f[1])
-        st = link.status()
-        h = link.hello()
+        e, st, h = emulation.kill_host_and_observe(emu, host)
+    except board.BoardError as exc:
+        raise SystemExit(str(exc)) from None
     return {"cause": board.CAUSES[e["cause"]][0], "detail": e["detail"], "code": e["last_code"],
             "zero": h.zero_code, "state_code": st["code"], "silent_samples": e["stop_step"] - st["last_rx_step"],
             "timeout_ms": st["host_timeout_ms"], "T_ms": 1000.0 / h.sample_rate_hz}
@@ -72,7 +59,7 @@ def main(argv=None) -> int:
         results = []
         with emulation.Emulation(build / f"{board.EMU_IMAGE}.elf", build_dir=build) as emu:
             for _ in range(args.kills):
-                results.append(one_kill(board, emu))
+                results.append(one_kill(board, emulation, emu))
             emu.stop()
     ok = [r for r in results if r["cause"] == "watchdog_expired" and r["detail"] == 4 and r["code"] == r["zero"]
           and r["state_code"] == r["zero"] and r["silent_samples"] * r["T_ms"] <= r["timeout_ms"]]

@@ -142,6 +142,15 @@ def _wait_started(log, proc, timeout=60):
     time.sleep(0.5)
 
 
+def _start_lqr_with_gains(binary, log, gains, duration):
+    """A paced LQR square run of ``binary`` with the gains file ``gains`` (overrun limits off: a
+    loaded machine skips periods instead of stopping), its stderr a pipe."""
+    return subprocess.Popen([str(binary), "--daq", "sim", "--controller", "lqr", "--reference", "square",
+                             "--duration", str(duration), "--log", str(log), "--gains", str(gains),
+                             "--max-consecutive-overruns", "0", "--max-overruns", "0"],
+                            stderr=subprocess.PIPE, text=True)
+
+
 def _wait_json(path, proc, timeout=60):
     proc.wait(timeout=timeout)
     return json.loads(path.read_text())
@@ -159,10 +168,7 @@ def test_sigusr1_reloads_the_gains_between_samples_and_a_bad_file_keeps_them(bui
     flat = tmp_path / "g.txt"
     flat.write_text(text_a)
     log = tmp_path / "r.csv"
-    proc = subprocess.Popen([str(builds["base"]), "--daq", "sim", "--controller", "lqr", "--reference", "square",
-                             "--duration", "3", "--log", str(log), "--gains", str(flat),
-                             "--max-consecutive-overruns", "0", "--max-overruns", "0"],
-                            stderr=subprocess.PIPE, text=True)
+    proc = _start_lqr_with_gains(builds["base"], log, flat, 3)
     _wait_started(log, proc)
     (tmp_path / "g.new").write_text(text_b)
     (tmp_path / "g.new").rename(flat)
@@ -207,10 +213,7 @@ def test_a_reload_that_blocks_never_stalls_the_loop(builds, tmp_path):
     flat = tmp_path / "g.txt"
     flat.write_text(text)
     log = tmp_path / "r.csv"
-    proc = subprocess.Popen([str(builds["base"]), "--daq", "sim", "--controller", "lqr", "--reference", "square",
-                             "--duration", "2", "--log", str(log), "--gains", str(flat),
-                             "--max-consecutive-overruns", "0", "--max-overruns", "0"],
-                            stderr=subprocess.PIPE, text=True)
+    proc = _start_lqr_with_gains(builds["base"], log, flat, 2)
     try:
         _wait_started(log, proc)
         flat.unlink()

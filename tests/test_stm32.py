@@ -122,8 +122,7 @@ def test_stop_command_ends_the_run_at_the_zero_volt_code(build):
 
 _KILLED_HOST = """
 import sys
-from lfjc.hardware import board, emulation
-from lfjc.hardware.harness import image_size
+from lfjc.hardware import board
 def on_row(n):
     if n == 600:   # past 250 rows: the board saw the host's heartbeats
         print("running", flush=True)
@@ -139,25 +138,10 @@ def test_a_killed_host_ends_the_run_at_the_zero_volt_code_within_the_host_timeou
     second session on the same serial socket, sending nothing, sees the rest of the run and
     its end frame; its status query then reports the stop: watchdog_expired, host silent,
     exactly host_timeout_ms after the last byte of the dead host, output at the 0 V code."""
-    import signal
     import sys
     with _emulation(build) as emu:
         host = subprocess.Popen([sys.executable, "-c", _KILLED_HOST, emu.port], stdout=subprocess.PIPE)
-        try:
-            assert host.stdout.readline() == b"running\n"
-            assert host.poll() is None
-        finally:
-            host.send_signal(signal.SIGKILL)
-            host.wait()
-            host.stdout.close()
-        with board.Link(emu.port) as link:
-            f = link.frame(30.0)
-            while f is not None and f[0] != "E":
-                f = link.frame(30.0)
-            assert f is not None, "no end frame after the host died"
-            e = board.end_frame(f[1])
-            st = link.status()
-            h = link.hello()
+        e, st, h = emulation.kill_host_and_observe(emu, host)   # BoardError: not started, or no end frame
         record = emu.stop()
     assert board.CAUSES[e["cause"]][0] == "watchdog_expired" and e["detail"] == 4 and e["exit_code"] == 18
     assert (st["state"], st["code"], st["end"]) == ("idle", ZERO, e)

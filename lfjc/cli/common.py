@@ -49,7 +49,8 @@ from lfjc.core.config import MAX_DURATION_S  # noqa: E402  (one hour; the config
 
 
 def _limit_count(name):
-    """A count >= 0 (0: no limit), for the harness's overrun limits."""
+    """A whole number >= 0 (the harness's overrun limits, where 0 is no limit; the searches'
+    refinement counts)."""
     def conv(text):
         if not (text.isascii() and text.isdigit()) or len(text) > 12:
             raise argparse.ArgumentTypeError(f"{name} must be a whole number >= 0, got {text!r}")

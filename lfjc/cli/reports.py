@@ -4,19 +4,10 @@ the two-stage AGDI gain search)."""
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 
-from lfjc.cli.common import UsageError, _check_out_path, _count, _load, _positive_float, _seed
-
-
-def _whole(name):
-    def conv(text):
-        if not (text.isascii() and text.isdigit()) or len(text) > 9:
-            raise argparse.ArgumentTypeError(f"{name} must be a whole number >= 0, got {text!r}")
-        return int(text)
-    return conv
+from lfjc.cli.common import UsageError, _check_out_path, _count, _limit_count, _load, _positive_float, _seed
 
 
 def cmd_report(args) -> int:
@@ -107,7 +98,7 @@ def _parser_search(sub) -> None:
     a.add_argument("--samples", type=_count("--samples"), default=60)
     a.add_argument("--seed", type=_seed, default=0)
     a.add_argument("--keep", type=_count("--keep"), default=4)
-    a.add_argument("--refine", type=_whole("--refine"), default=0)
+    a.add_argument("--refine", type=_limit_count("--refine"), default=0)
     a.add_argument("--box", action="append", default=[], metavar="KEY=LO:HI",
                    help="replace one range of the search box (both laws)")
     a.add_argument("--out", required=True, help="JSON file to write")
@@ -116,7 +107,7 @@ def _parser_search(sub) -> None:
     for name, default in (("--samples1", 600), ("--samples2", 300)):
         g.add_argument(name, type=_count(name), default=default)
     for name, default in (("--refine1", 400), ("--refine2", 200)):
-        g.add_argument(name, type=_whole(name), default=default)
+        g.add_argument(name, type=_limit_count(name), default=default)
     g.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="structural [two_loop] choice to tune under, e.g. cart_row_reference=raw")
     for q in (a, g):

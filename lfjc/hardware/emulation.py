@@ -33,8 +33,8 @@ from pathlib import Path
 
 from lfjc.hardware.board import (BUILD_DIR, CART_IN_ESTOP, CART_IN_NAN, CART_IN_SYNC, CART_OUT, CART_OUT_FAULT,
                                  CART_OUT_FINAL, CART_OUT_OPEN, CART_OUT_SYNC, CAUSES, EMU_IMAGE, GENERATED_DIR,
-                                 ICOUNT_SHIFT, IMAGE, MACHINE, BoardError, build_images, diag_names, run_serial,
-                                 stamps_to, write_run)
+                                 ICOUNT_SHIFT, IMAGE, MACHINE, BoardError, Link, build_images, diag_names,
+                                 end_frame, run_serial, stamps_to, write_run)
 from lfjc.hardware.harness import image_size
 
 # ---- the virtual cart (emulation) -----------------------------------------------------
@@ -238,6 +238,30 @@ class Emulation:
         """close() and remove the emulation's temporary files (what leaving ``with`` does)."""
         self.close()
         self._tmp.cleanup()
+
+
+def kill_host_and_observe(emu: Emulation, host: subprocess.Popen, ready: bytes = b"running\n",
+                          timeout: float = 30.0) -> tuple:
+    """SIGKILL ``host`` (a process running a run on ``emu``'s host link, its stdout a pipe) once
+    it printed ``ready``; then a second session on the same link, sending nothing, reads the rest
+    of the orphaned run. Returns ``(end, status, hello)``: the run's end frame
+    (:func:`lfjc.hardware.board.end_frame`), then the board's status and hello frame. A host that
+    never got ready (or had ended before the kill) or a run without an end frame within
+    ``timeout`` s is a :class:`lfjc.hardware.board.BoardError`."""
+    try:
+        if host.stdout.readline() != ready or host.poll() is not None:
+            raise BoardError("the host did not start its run")
+    finally:
+        host.send_signal(signal.SIGKILL)
+        host.wait()
+        host.stdout.close()
+    with Link(emu.port) as link:
+        f = link.frame(timeout)
+        while f is not None and f[0] != "E":
+            f = link.frame(timeout)
+        if f is None:
+            raise BoardError("no end frame after the host died")
+        return end_frame(f[1]), link.status(), link.hello()
 
 
 def report(duration: float = 10.0, build_dir: Path | None = None) -> str:
